@@ -1,0 +1,193 @@
+"""One small registry class; each plugin kind owns one instance (``BACKBONES``, ``HEADS``, ...)."""
+
+from __future__ import annotations
+
+import difflib
+import fnmatch
+import inspect
+import re
+from collections.abc import Callable, Mapping
+from importlib import metadata
+from typing import Any
+
+from stcmot.errors import RegistryError
+
+__all__ = ["Registry", "ENTRY_POINT_PREFIX", "all_registries"]
+
+ENTRY_POINT_PREFIX = "stcmot."
+_REGISTRIES: dict[str, Registry] = {}
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", name).lower()
+
+
+def all_registries() -> dict[str, Registry]:
+    """Every registry by kind (``backbones``, ``heads``, ...), importing their owners first."""
+    import stcmot.backbones  # noqa: F401  (each package creates and fills its registry)
+    import stcmot.data  # noqa: F401
+    import stcmot.heads  # noqa: F401
+    import stcmot.necks  # noqa: F401
+    import stcmot.trackers  # noqa: F401
+
+    return dict(sorted(_REGISTRIES.items()))
+
+
+class Registry:
+    """Names to builders (classes or functions) for one kind of plugin.
+
+    Built-in plugins register with the :meth:`register` decorator; third-party packages declare
+    an entry point in the group ``stcmot.<kind>`` (for example
+    ``[project.entry-points."stcmot.heads"] myhead = "pkg.mod:MyHead"``), loaded lazily the first
+    time a name is missing or the registry is listed, so a broken plugin cannot break
+    ``import stcmot``.
+
+    Args:
+        kind: plural name of the kind (``backbones``); also the entry-point group suffix.
+        contract: one line saying what a builder must accept and return (shown by ``list``).
+    """
+
+    def __init__(self, kind: str, contract: str = "") -> None:
+        if kind in _REGISTRIES:
+            raise RegistryError(f"a registry for {kind!r} already exists")
+        self.kind = kind
+        self.contract = contract
+        self._entries: dict[str, Callable[..., Any]] = {}
+        self._entry_points_loaded = False
+        self._plugin_errors: dict[str, str] = {}
+        _REGISTRIES[kind] = self
+
+    # -- registration -------------------------------------------------------------------------
+    def register(
+        self, obj: Callable[..., Any] | str | None = None, *, name: str | None = None, override: bool = False
+    ):
+        """Register a class or builder function, as ``@REG.register`` or ``@REG.register("name")``.
+
+        The name defaults to the snake-cased class or function name. Registering a taken name
+        raises :class:`RegistryError` unless ``override=True``.
+        """
+        if isinstance(obj, str):
+            name, obj = obj, None
+
+        def deco(fn: Callable[..., Any]) -> Callable[..., Any]:
+            key = name or _snake(fn.__name__)
+            if key in self._entries and not override and self._entries[key] is not fn:
+                raise RegistryError(
+                    f"{self.kind} {key!r} is already registered (by {_qualname(self._entries[key])}); "
+                    "pass override=True to replace it"
+                )
+            self._entries[key] = fn
+            return fn
+
+        return deco if obj is None else deco(obj)
+
+    # -- lookup -------------------------------------------------------------------------------
+    def _load_entry_points(self) -> None:
+        if self._entry_points_loaded:
+            return
+        self._entry_points_loaded = True
+        for ep in metadata.entry_points(group=ENTRY_POINT_PREFIX + self.kind):
+            if ep.name in self._entries:
+                continue
+            try:
+                self._entries[ep.name] = ep.load()
+            except Exception as exc:  # a broken plugin is reported, never fatal
+                self._plugin_errors[ep.name] = f"{type(exc).__name__}: {exc}"
+
+    def __contains__(self, name: str) -> bool:
+        if name not in self._entries:
+            self._load_entry_points()
+        return name in self._entries
+
+    def get(self, name: str) -> Callable[..., Any]:
+        """The builder registered as ``name``; unknown names raise with close matches."""
+        if name in self:
+            return self._entries[name]
+        if name in self._plugin_errors:
+            raise RegistryError(
+                f"{self.kind} plugin {name!r} failed to load: {self._plugin_errors[name]}"
+            )
+        close = difflib.get_close_matches(name, list(self._entries), n=3, cutoff=0.5)
+        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        known = ", ".join(sorted(self._entries)) or "none"
+        raise RegistryError(f"unknown {self.singular} {name!r}{hint} (registered: {known})")
+
+    @property
+    def singular(self) -> str:
+        return self.kind[:-1] if self.kind.endswith("s") else self.kind
+
+    def list(self, pattern: str = "*") -> list[str]:
+        """Registered names matching an fnmatch pattern (``'dla*'``), sorted."""
+        self._load_entry_points()
+        return sorted(n for n in self._entries if fnmatch.fnmatchcase(n, pattern))
+
+    def describe(self, name: str) -> str:
+        """First line of the builder's docstring."""
+        doc = inspect.getdoc(self.get(name)) or ""
+        return doc.splitlines()[0] if doc else ""
+
+    # -- building -----------------------------------------------------------------------------
+    @staticmethod
+    def split_spec(spec: str | Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+        """``"name"`` or ``{name: ..., **kwargs}`` to ``(name, kwargs)``; None kwargs dropped."""
+        if isinstance(spec, str):
+            return spec, {}
+        if isinstance(spec, Mapping):
+            kwargs = {str(k): v for k, v in spec.items()}
+            name = kwargs.pop("name", None)
+            if not isinstance(name, str):
+                raise RegistryError(f"a plugin spec needs a string 'name' key, got {dict(spec)!r}")
+            return name, {k: v for k, v in kwargs.items() if v is not None}
+        raise RegistryError(f"a plugin spec is a name or a mapping with 'name', got {type(spec).__name__}")
+
+    def check(self, spec: str | Mapping[str, Any], **extra: Any) -> None:
+        """Validate a spec without building it: the name exists and the kwargs are accepted."""
+        name, kwargs = self.split_spec(spec)
+        fn = self.get(name)
+        kwargs.update(extra)
+        try:
+            sig = inspect.signature(fn)
+        except (TypeError, ValueError):
+            return
+        params = sig.parameters
+        if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+            return
+        accepted = [k for k, p in params.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL]
+        for key in kwargs:
+            if key not in accepted:
+                close = difflib.get_close_matches(key, accepted, n=3, cutoff=0.5)
+                hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+                raise RegistryError(
+                    f"{self.singular} {name!r} has no parameter {key!r}{hint} "
+                    f"(parameters: {', '.join(accepted) or 'none'})",
+                    field=key,
+                )
+
+    def build(self, spec: Any, **extra: Any) -> Any:
+        """Build from a name, a ``{name: ..., **kwargs}`` mapping, or pass a built object through.
+
+        ``extra`` kwargs (for example ``in_channels`` from the network) are added to the spec's
+        own; the spec wins on conflicts. An OmegaConf node is converted to a plain container.
+        """
+        if _is_omegaconf(spec):
+            from omegaconf import OmegaConf
+
+            spec = OmegaConf.to_container(spec, resolve=True)
+        if not isinstance(spec, (str, Mapping)):
+            return spec  # an already-built object
+        self.check(spec, **{k: v for k, v in extra.items() if v is not None})
+        name, kwargs = self.split_spec(spec)
+        merged = {**{k: v for k, v in extra.items() if v is not None}, **kwargs}
+        return self.get(name)(**merged)
+
+    def __repr__(self) -> str:
+        return f"Registry({self.kind!r}, {len(self._entries)} entries)"
+
+
+def _is_omegaconf(obj: Any) -> bool:
+    mod = type(obj).__module__
+    return mod.startswith("omegaconf")
+
+
+def _qualname(fn: Any) -> str:
+    return f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', repr(fn))}"

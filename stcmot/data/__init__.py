@@ -1,0 +1,43 @@
+"""Data sets: readers, the sequence data model, pair samplers, augmentation and targets.
+
+Public entry point: :func:`load_sequences`. Heavy pieces (opencv, torch, Lightning) are only
+imported by the modules that need them.
+"""
+
+from __future__ import annotations
+
+from stcmot._registry import Registry
+from stcmot.data.sequence import Annotations, Sequence
+
+DATASETS = Registry(
+    "datasets",
+    contract="reader(root, *, sequences=None, require_images=True) -> list[Sequence]",
+)
+SAMPLERS = Registry(
+    "samplers",
+    contract="sampler(**kwargs) with .previous(frame, num_frames, rng) -> previous frame number",
+)
+
+
+def load_sequences(root, format: str | None = None, **kwargs) -> list[Sequence]:
+    """Read every sequence of a data set root.
+
+    Args:
+        root: the data set folder (``VisDrone2019-MOT-train``, the UAVDT root holding
+            ``UAV-benchmark-M`` and ``GT``, a MOTChallenge split folder, ...).
+        format: ``visdrone``, ``uavdt``, ``mot`` or any registered reader; detected from the
+            folder layout when None.
+        **kwargs: passed to the reader (``sequences=[names]``, ``require_images=False``).
+
+    Returns:
+        The sequences sorted by name.
+
+    Raises:
+        stcmot.errors.DataError: missing folders, malformed files (with file and line).
+    """
+    from stcmot.data import formats
+
+    return formats.load_sequences(root, format, **kwargs)
+
+
+__all__ = ["Annotations", "Sequence", "DATASETS", "SAMPLERS", "load_sequences"]

@@ -1,0 +1,58 @@
+"""The library's one error type for user mistakes (bad recipes, files, arguments).
+
+The CLI maps every :class:`StcmotError` to one line on stderr and exit code 2; anything else is
+a bug in stcmot and keeps its traceback.
+"""
+
+from __future__ import annotations
+
+import os
+
+
+class StcmotError(Exception):
+    """A user error: bad input, with where it was found and what was expected.
+
+    Args:
+        message: what is wrong and what was expected.
+        file: the file the problem is in, if any.
+        line: the 1-based line number in ``file``, if known.
+        field: the key or column name the problem is in, if any.
+    """
+
+    def __init__(
+        self,
+        message: str,
+        *,
+        file: str | os.PathLike | None = None,
+        line: int | None = None,
+        field: str | None = None,
+    ) -> None:
+        self.message = message
+        self.file = None if file is None else str(file)
+        self.line = line
+        self.field = field
+        super().__init__(self.one_line())
+
+    def one_line(self) -> str:
+        """``file:line: field: message`` with the parts that are known."""
+        where = ""
+        if self.file is not None:
+            where = self.file if self.line is None else f"{self.file}:{self.line}"
+        parts = [p for p in (where, self.field) if p]
+        text = " ".join(self.message.split())  # always one line
+        return ": ".join([*parts, text])
+
+
+class RecipeError(StcmotError):
+    """A recipe (YAML file or command-line override) is invalid."""
+
+
+class DataError(StcmotError):
+    """A data set file (annotations, images, detections) is invalid or missing."""
+
+
+class RegistryError(StcmotError, KeyError):
+    """An unknown or duplicate plugin name."""
+
+    def __str__(self) -> str:  # KeyError would otherwise repr() the message
+        return self.one_line()
