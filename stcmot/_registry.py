@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import importlib
 import fnmatch
 import inspect
 import re
@@ -45,14 +46,17 @@ class Registry:
     Args:
         kind: plural name of the kind (``backbones``); also the entry-point group suffix.
         contract: one line saying what a builder must accept and return (shown by ``list``).
+        builtins: modules holding the built-in plugins, imported on the first lookup (so that
+            ``import stcmot`` stays light and a registry is complete whenever it is used).
     """
 
-    def __init__(self, kind: str, contract: str = "") -> None:
+    def __init__(self, kind: str, contract: str = "", builtins: tuple[str, ...] = ()) -> None:
         if kind in _REGISTRIES:
             raise RegistryError(f"a registry for {kind!r} already exists")
         self.kind = kind
         self.contract = contract
         self._entries: dict[str, Callable[..., Any]] = {}
+        self._builtins = tuple(builtins)
         self._entry_points_loaded = False
         self._plugin_errors: dict[str, str] = {}
         _REGISTRIES[kind] = self
@@ -82,7 +86,13 @@ class Registry:
         return deco if obj is None else deco(obj)
 
     # -- lookup -------------------------------------------------------------------------------
+    def _load_builtins(self) -> None:
+        while self._builtins:
+            module, self._builtins = self._builtins[0], self._builtins[1:]
+            importlib.import_module(module)
+
     def _load_entry_points(self) -> None:
+        self._load_builtins()
         if self._entry_points_loaded:
             return
         self._entry_points_loaded = True
@@ -95,6 +105,7 @@ class Registry:
                 self._plugin_errors[ep.name] = f"{type(exc).__name__}: {exc}"
 
     def __contains__(self, name: str) -> bool:
+        self._load_builtins()
         if name not in self._entries:
             self._load_entry_points()
         return name in self._entries

@@ -12,10 +12,12 @@ from stcmot.data.sequence import Annotations, Sequence
 DATASETS = Registry(
     "datasets",
     contract="reader(root, *, sequences=None, require_images=True) -> list[Sequence]",
+    builtins=("stcmot.data.visdrone", "stcmot.data.uavdt", "stcmot.data.mot"),
 )
 SAMPLERS = Registry(
     "samplers",
-    contract="sampler(**kwargs) with .previous(frame, num_frames, rng) -> previous frame number",
+    contract="sampler(**kwargs) with .previous(frames, num_frames, rng) -> previous frame numbers",
+    builtins=("stcmot.data.samplers",),
 )
 
 

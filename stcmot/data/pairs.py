@@ -1,0 +1,160 @@
+"""The training data set: (frame t-1, frame t) pairs with pair-consistent augmentation and targets.
+
+Every frame of every sequence is one sample (the current frame t); its reference frame is drawn
+by the pair sampler inside ``__getitem__``, so shuffling and Lightning's distributed sampler work
+on plain indices.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence as Seq
+from dataclasses import asdict
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from stcmot.data.labels import LabelledSequence
+from stcmot.data.samplers import PairSampler
+from stcmot.data.targets import FrameTargets, build_targets
+from stcmot.data.transforms import AugmentConfig, AugmentedFrame, augment_pair, to_tensor_layout
+from stcmot.errors import DataError
+
+FRAME_KEYS = ("image", "hm", "wh", "reg", "ind", "mask", "ids", "cls", "ignore")
+
+
+def read_image(path) -> np.ndarray:
+    """A frame as (H, W, 3) uint8 BGR; grey-scale and RGBA images are converted.
+
+    Raises:
+        DataError: the file is missing, empty or not a decodable image.
+    """
+    import cv2
+
+    data = np.fromfile(str(path), dtype=np.uint8) if _exists(path) else None
+    if data is None:
+        raise DataError("image file is missing", file=path)
+    if data.size == 0:
+        raise DataError("image file is empty (0 bytes)", file=path)
+    image = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    if image is None:
+        raise DataError("cannot decode image (corrupt or not an image)", file=path)
+    return image
+
+
+def _exists(path) -> bool:
+    import os
+
+    return os.path.isfile(path)
+
+
+class FramePairDataset(Dataset):
+    """Frame pairs of labelled sequences, as dicts of tensors.
+
+    Args:
+        sequences: the split's labelled sequences (:func:`stcmot.data.labels.label_sequences`).
+        num_classes: C, the heatmap channels.
+        input_size: ``(height, width)`` of the network input, multiples of 32.
+        sampler: the pair sampler (which earlier frame is t-1).
+        augment: augmentation settings (``enabled=False`` for validation: letterbox only).
+        max_objects: K, target slots per frame.
+        seed: base seed of the per-item random draws (pair gap, augmentation).
+
+    Each item is ``{"prev": frame, "cur": frame, "meta": meta}`` where a frame holds
+    ``image`` (3, h, w) float32 RGB in [0, 1]; ``hm`` (C, h/4, w/4); ``wh``, ``reg`` (K, 2);
+    ``ind``, ``ids``, ``cls`` (K,) int64; ``mask`` (K,) uint8; ``ignore`` (h/4, w/4) float32,
+    and ``meta`` holds ``sequence`` (index into ``sequences``), ``frame``, ``prev_frame`` and
+    ``num_objects``, ``truncated`` of frame t.
+    """
+
+    def __init__(
+        self,
+        sequences: Seq[LabelledSequence],
+        *,
+        num_classes: int,
+        input_size: tuple[int, int],
+        sampler: PairSampler,
+        augment: AugmentConfig,
+        max_objects: int = 200,
+        seed: int = 0,
+    ) -> None:
+        self.sequences = list(sequences)
+        for ls in self.sequences:
+            if not ls.sequence.has_images:
+                raise DataError("sequence has no images; training needs frames", field=ls.sequence.name)
+        self.num_classes = int(num_classes)
+        self.input_size = (int(input_size[0]), int(input_size[1]))
+        self.sampler = sampler
+        self.augment = augment
+        self.max_objects = int(max_objects)
+        self.seed = int(seed)
+        lengths = np.array([ls.sequence.num_frames for ls in self.sequences], dtype=np.int64)
+        # (M, 2) rows of (sequence index, 1-based frame), all frames of all sequences
+        seq_idx = np.repeat(np.arange(len(lengths)), lengths)
+        starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
+        self.index = np.stack([seq_idx, np.arange(lengths.sum()) - starts + 1], axis=1)
+        self._draws = 0
+
+    def __len__(self) -> int:
+        return int(self.index.shape[0])
+
+    def _rng(self, item: int) -> np.random.Generator:
+        # torch seeds every worker differently each epoch (from the seeded main process), and
+        # the per-copy counter separates repeated draws of one item within a process.
+        self._draws += 1
+        return np.random.default_rng([self.seed, torch.initial_seed() % (2**63), item, self._draws])
+
+    def pair_frames(self, item: int, rng: np.random.Generator) -> tuple[int, int, int]:
+        """(sequence index, previous frame, current frame) of an item."""
+        s, t = (int(v) for v in self.index[item])
+        n = self.sequences[s].sequence.num_frames
+        p = int(self.sampler.previous(np.array([t]), n, rng)[0])
+        return s, p, t
+
+    def __getitem__(self, item: int) -> dict:
+        rng = self._rng(item)
+        s, p, t = self.pair_frames(item, rng)
+        ls = self.sequences[s]
+        img_t = read_image(ls.sequence.frame_path(t))
+        img_p = img_t if p == t else read_image(ls.sequence.frame_path(p))
+        (bp, cp, ip), (bt, ct, it) = ls.frame_objects(p), ls.frame_objects(t)
+        pair = augment_pair(
+            (img_p, img_t), (bp, bt), (ls.frame_ignore(p), ls.frame_ignore(t)),
+            self.input_size, self.augment, rng,
+        )
+        tp = self._targets(pair.prev, cp, ip)
+        tt = self._targets(pair.cur, ct, it)
+        meta = {
+            "sequence": s, "frame": t, "prev_frame": p,
+            "num_objects": tt.num_objects, "truncated": tt.truncated,
+        }
+        return {"prev": _frame_dict(pair.prev, tp), "cur": _frame_dict(pair.cur, tt), "meta": meta}
+
+    def _targets(self, frame: AugmentedFrame, cls: np.ndarray, ids: np.ndarray) -> FrameTargets:
+        return build_targets(
+            frame.boxes, cls[frame.keep], ids[frame.keep], frame.ignore,
+            num_classes=self.num_classes, input_size=self.input_size, max_objects=self.max_objects,
+        )
+
+
+def _frame_dict(frame: AugmentedFrame, targets: FrameTargets) -> dict[str, torch.Tensor]:
+    fields = asdict(targets)
+    out = {"image": torch.from_numpy(to_tensor_layout(frame.image))}
+    for key in FRAME_KEYS[1:]:
+        out[key] = torch.from_numpy(np.ascontiguousarray(fields[key]))
+    return out
+
+
+def augment_config(section, *, train: bool) -> AugmentConfig:
+    """An :class:`AugmentConfig` from a recipe's ``data.augment`` section."""
+    hsv = None if section.get("hsv") is None else tuple(float(v) for v in section["hsv"])
+    return AugmentConfig(
+        hsv=hsv,
+        degrees=float(section["degrees"]),
+        translate=float(section["translate"]),
+        scale=tuple(float(v) for v in section["scale"]),
+        shear=float(section["shear"]),
+        flip=float(section["flip"]),
+        pair_consistent=bool(section["pair_consistent"]),
+        enabled=bool(section["enabled"]) and train,
+    )

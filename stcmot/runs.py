@@ -1,0 +1,41 @@
+"""Run folders: ``<root>/<verb>/<name>``, with a fresh ``-2``, ``-3``, ... suffix, never overwritten."""
+
+from __future__ import annotations
+
+import os
+import re
+from pathlib import Path
+
+from stcmot.errors import StcmotError
+
+_NAME_RE = re.compile(r"^[\w.+-]+$")
+
+
+def new_run_dir(root: str | os.PathLike, verb: str, name: str, *, exist_ok: bool = False) -> Path:
+    """Create and return a new run folder.
+
+    ``runs/fit/visdrone`` is taken first; if it exists, ``visdrone-2``, ``visdrone-3``, ... The
+    folder is created with an exclusive ``mkdir``, so two runs started at once never share one.
+    With ``exist_ok=True`` the plain name is reused.
+
+    Raises:
+        StcmotError: a name with path separators or odd characters.
+    """
+    if not _NAME_RE.match(name):
+        raise StcmotError(
+            f"run name {name!r} may only hold letters, digits and . _ + -", field="run.name"
+        )
+    parent = Path(root) / verb
+    parent.mkdir(parents=True, exist_ok=True)
+    if exist_ok:
+        path = parent / name
+        path.mkdir(exist_ok=True)
+        return path
+    for i in range(1, 100_000):
+        path = parent / (name if i == 1 else f"{name}-{i}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise StcmotError(f"no free run folder name under {parent} for {name!r}")  # pragma: no cover

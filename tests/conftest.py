@@ -1,0 +1,22 @@
+"""Shared test set-up: offline hubs, few threads, the real UAVDT ground truth when present."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "2")
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="session")
+def uavdt_root() -> Path:
+    """The real UAVDT GT folder's parent (``STCMOT_UAVDT_ROOT``), or skip."""
+    root = Path(os.environ.get("STCMOT_UAVDT_ROOT", REPO.parent / "shared" / "data" / "uavdt"))
+    if not (root / "GT").is_dir():
+        pytest.skip(f"UAVDT ground truth not found at {root} (set STCMOT_UAVDT_ROOT)")
+    return root
