@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import difflib
+import functools
 import importlib
 import fnmatch
 import inspect
@@ -111,9 +112,16 @@ class Registry:
         return name in self._entries
 
     def get(self, name: str) -> Callable[..., Any]:
-        """The builder registered as ``name``; unknown names raise with close matches."""
+        """The builder registered as ``name``; unknown names raise with close matches.
+
+        A name ``prefix:rest`` (``timm:resnet18``) with a builder registered as ``prefix:``
+        returns that builder with ``rest`` bound as its first argument.
+        """
         if name in self:
             return self._entries[name]
+        prefix, colon, rest = name.partition(":")
+        if colon and rest and f"{prefix}:" in self:
+            return functools.partial(self._entries[f"{prefix}:"], rest)
         if name in self._plugin_errors:
             raise RegistryError(
                 f"{self.kind} plugin {name!r} failed to load: {self._plugin_errors[name]}"
