@@ -1,0 +1,389 @@
+"""Bulk parsing and validation of the benchmarks' comma-separated annotation tables.
+
+The fast path reads a whole file with one ``np.loadtxt`` call; only when that fails does a
+per-line scan run, to name the exact line and column that is wrong. Validation is vectorized
+and reports the first offending row as ``file:line: column: message``.
+"""
+
+from __future__ import annotations
+
+import difflib
+import io
+import re
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from stcmot.data.sequence import Annotations
+from stcmot.errors import DataError
+
+__all__ = [
+    "Table",
+    "read_table",
+    "check_boxes",
+    "check_integer",
+    "check_allowed",
+    "check_unique",
+    "check_frame_range",
+    "to_annotations",
+    "select_sequences",
+]
+
+_BOM = b"\xef\xbb\xbf"
+# A line holding nothing but blanks (MULTILINE); a match at the very end of the text is the
+# empty "line" after the final newline, not a real line.
+_BLANK_LINE = re.compile(r"^[ \t\f\v]*$", re.MULTILINE)
+_BLANKS_ONLY_LINE = re.compile(r"^[ \t\f\v]+$", re.MULTILINE)
+_BLANK_LINE_DEL = re.compile(r"^[ \t\f\v]*(?:\n|\Z)", re.MULTILINE)
+# Trailing empty fields after the last value: ``1,2,3,`` or ``1,2,3, ,``.
+_TRAILING_COMMAS = re.compile(r"(?<=[^\s,])[ \t]*(?:,[ \t]*)+$", re.MULTILINE)
+_HAS_TRAILING_COMMA = re.compile(r",[ \t]*$", re.MULTILINE)
+# Two values separated only by blanks, which is ambiguous in a comma-separated file.
+_BLANK_BETWEEN_VALUES = re.compile(r"[^\s,][ \t\f\v]+[^\s,]")
+
+
+@dataclass(frozen=True)
+class Table:
+    """A numeric table read from a text file, with the source line of every row.
+
+    Attributes:
+        path: the file read.
+        columns: one name per column of ``values`` (``column 11`` for unnamed extra columns).
+        values: (N, C) float64, one row per non-blank line.
+        lines: (N,) int64, the 1-based line number of each row in ``path``.
+    """
+
+    path: Path
+    columns: tuple[str, ...]
+    values: np.ndarray
+    lines: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.values.shape[0])
+
+    @property
+    def num_columns(self) -> int:
+        return int(self.values.shape[1])
+
+    def has(self, name: str) -> bool:
+        return name in self.columns
+
+    def col(self, name: str) -> np.ndarray:
+        """(N,) float64 view of one column by name."""
+        return self.values[:, self.columns.index(name)]
+
+    def take(self, index) -> Table:
+        """Rows selected by a boolean mask or index array."""
+        return Table(self.path, self.columns, self.values[index], self.lines[index])
+
+    def error(self, row: int, field: str | None, message: str) -> DataError:
+        """A :class:`DataError` pointing at row ``row`` (an index into ``values``)."""
+        return DataError(message, file=self.path, line=int(self.lines[row]), field=field)
+
+
+def _column_names(columns: tuple[str, ...], n: int) -> tuple[str, ...]:
+    return tuple(columns[:n]) + tuple(f"column {j + 1}" for j in range(len(columns), n))
+
+
+def read_table(
+    path: str | Path, columns: Iterable[str], *, min_columns: int | None = None
+) -> Table:
+    """Read a comma- or whitespace-separated numeric table.
+
+    Accepted: a UTF-8 BOM, CRLF or CR line ends, blank lines, blanks around commas, trailing
+    commas after the last value. A file that contains a comma anywhere is comma-separated and
+    every line must be; a file without commas is whitespace-separated. Lines mixing the two
+    (``1,2 3,4``) are rejected, since ``2 3`` could be one broken field or two. Every line must
+    have the same number of columns, at least ``min_columns``.
+
+    Args:
+        path: the text file.
+        columns: names of the file's columns, used in error messages and by :meth:`Table.col`.
+        min_columns: the fewest columns a line may have; ``len(columns)`` when None.
+
+    Returns:
+        The table; an empty file (or one with only blank lines) gives N = 0 and C =
+        ``len(columns)``.
+
+    Raises:
+        DataError: unreadable file, too few columns, a ragged or empty field, a non-numeric
+            value, mixed separators; with the file, 1-based line and column name.
+    """
+    path = Path(path)
+    columns = tuple(columns)
+    need = len(columns) if min_columns is None else min_columns
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"cannot read annotation file: {exc.strerror or exc}", file=path) from exc
+    if data.startswith(_BOM):
+        data = data[len(_BOM) :]
+    if b"\r" in data:
+        data = data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+    try:
+        text = data.decode("ascii")
+    except UnicodeDecodeError:
+        # Numbers are ASCII; let the line scan name the first line with something else.
+        return _scan(path, data.decode("utf-8", errors="replace"), columns, need)
+    comma = "," in text
+    # Cheap substring tests first: most real files have no blanks at all.
+    blanks = any(c in text for c in " \t\f\v")
+
+    # Line numbers of the data rows: all lines, less the blank ones (usually none).
+    total_lines = text.count("\n") + (0 if text.endswith("\n") or not text else 1)
+    blank_pos = []
+    if "\n\n" in text or text.startswith("\n") or (blanks and _BLANKS_ONLY_LINE.search(text)):
+        blank_pos = [m.start() for m in _BLANK_LINE.finditer(text) if m.start() < len(text)]
+    if blank_pos:
+        newlines = np.flatnonzero(np.frombuffer(data, np.uint8) == ord("\n"))
+        blank_lines = np.searchsorted(newlines, np.asarray(blank_pos), side="left")  # 0-based
+        lines = np.delete(np.arange(1, total_lines + 1, dtype=np.int64), blank_lines)
+        text = _BLANK_LINE_DEL.sub("", text)
+    else:
+        lines = np.arange(1, total_lines + 1, dtype=np.int64)
+    if len(lines) == 0:
+        return Table(path, columns, np.zeros((0, len(columns))), np.zeros(0, np.int64))
+    if comma and (
+        ",\n" in text
+        or text[-64:].rstrip().endswith(",")
+        or (blanks and _HAS_TRAILING_COMMA.search(text))
+    ):
+        text = _TRAILING_COMMAS.sub("", text)
+    if comma and blanks and _BLANK_BETWEEN_VALUES.search(text):
+        return _scan(path, text, columns, need, lines)
+    try:
+        values = np.loadtxt(
+            io.StringIO(text), delimiter="," if comma else None, comments=None, ndmin=2
+        )
+    except ValueError:
+        return _scan(path, text, columns, need, lines)
+    if values.shape[0] != len(lines) or values.shape[1] < need:
+        return _scan(path, text, columns, need, lines)
+    return Table(path, _column_names(columns, values.shape[1]), values, lines)
+
+
+def _scan(
+    path: Path,
+    text: str,
+    columns: tuple[str, ...],
+    need: int,
+    lines: np.ndarray | None = None,
+) -> Table:
+    """Per-line parse, used only after the bulk parse failed: raise at the first bad line.
+
+    ``text`` may have had its blank lines removed, in which case ``lines`` maps its k-th line
+    back to the file's line number.
+    """
+    comma = "," in text
+    rows: list[list[float]] = []
+    row_lines: list[int] = []
+    ncols: int | None = None
+    first_line = 0
+    for k, raw in enumerate(text.split("\n")):
+        lineno = int(lines[k]) if lines is not None and k < len(lines) else k + 1
+        stripped = raw.strip()
+        if not stripped:
+            continue
+
+        def fail(message: str, field: str | None = None, lineno: int = lineno) -> DataError:
+            return DataError(message, file=path, line=lineno, field=field)
+
+        if comma:
+            fields = [f.strip() for f in stripped.split(",")]
+            if any(fields):
+                while fields[-1] == "":
+                    fields.pop()  # trailing commas after the last value
+        else:
+            fields = stripped.split()
+        names = _column_names(columns, max(len(fields), need))
+        for j, f in enumerate(fields):
+            if f == "":
+                raise fail("empty field", names[j])
+            if comma and _BLANK_BETWEEN_VALUES.search(f):
+                raise fail(
+                    f"values separated by blanks ({f!r}) in a comma-separated file; "
+                    "use one separator throughout",
+                    names[j],
+                )
+            try:
+                if "_" in f or not f.isascii():  # float() accepts 1_000 and non-ASCII digits
+                    raise ValueError(f)
+                fields[j] = float(f)  # type: ignore[call-overload]
+            except ValueError:
+                raise fail(f"not a number: {f!r}", names[j]) from None
+        if len(fields) < need:
+            raise fail(
+                f"too few columns: expected at least {need} ({','.join(columns[:need])}), "
+                f"got {len(fields)}",
+                names[len(fields)],
+            )
+        if ncols is None:
+            ncols, first_line = len(fields), lineno
+        elif len(fields) != ncols:
+            raise fail(f"{len(fields)} columns, but line {first_line} has {ncols}")
+        rows.append(fields)  # type: ignore[arg-type]
+        row_lines.append(lineno)
+    if ncols is None:
+        return Table(path, columns, np.zeros((0, len(columns))), np.zeros(0, np.int64))
+    values = np.asarray(rows, dtype=np.float64).reshape(len(rows), ncols)
+    return Table(path, _column_names(columns, ncols), values, np.asarray(row_lines, np.int64))
+
+
+# -- vectorized validation --------------------------------------------------------------------
+def _first(table: Table, bad: np.ndarray, field: str | None, message) -> None:
+    """Raise for the first True row of ``bad``; ``message`` may be a function of the value."""
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        value = table.values[i, table.columns.index(field)] if field in table.columns else None
+        text = message(value) if callable(message) else message
+        raise table.error(i, field, text)
+
+
+def _fmt(v: float) -> str:
+    return str(int(v)) if float(v).is_integer() else repr(float(v))
+
+
+def check_integer(table: Table, names: Iterable[str]) -> None:
+    """Columns that must hold whole numbers (frames, ids, categories)."""
+    for name in names:
+        v = table.col(name)
+        _first(table, v != np.round(v), name, lambda x: f"not an integer: {float(x)!r}")
+
+
+def check_boxes(table: Table, *, frame: str = "frame", track_id: str | None = "id") -> None:
+    """The checks every box table gets: finite values, integer frame >= 1 and id, w, h > 0.
+
+    Assumes the columns ``left, top, width, height`` follow ``frame`` and ``id``.
+    """
+    finite = np.isfinite(table.values)
+    if not finite.all():
+        i, j = (int(x) for x in np.argwhere(~finite)[0])
+        raise table.error(i, table.columns[j], f"not a finite number: {table.values[i, j]!r}")
+    check_integer(table, [frame] + ([track_id] if track_id else []))
+    f = table.col(frame)
+    _first(table, f < 1, frame, lambda x: f"frame numbers start at 1, got {_fmt(x)}")
+    _first(table, f > np.iinfo(np.int32).max, frame, lambda x: f"frame number too large: {_fmt(x)}")
+    for name in ("width", "height"):
+        _first(
+            table, table.col(name) <= 0, name, lambda x, n=name: f"{n} must be > 0, got {_fmt(x)}"
+        )
+
+
+def check_allowed(table: Table, name: str, allowed: Iterable[int], what: str = "category") -> None:
+    """An integer column whose values must come from ``allowed``."""
+    allowed = np.asarray(sorted(set(allowed)))
+    check_integer(table, [name])
+    bad = ~np.isin(table.col(name), allowed)
+    span = (
+        f"{allowed[0]}..{allowed[-1]}"
+        if len(allowed) > 2 and np.array_equal(allowed, np.arange(allowed[0], allowed[-1] + 1))
+        else ", ".join(str(a) for a in allowed)
+    )
+    _first(table, bad, name, lambda x: f"unknown {what} {_fmt(x)} (expected {span})")
+
+
+def check_unique(
+    table: Table, mask: np.ndarray | None = None, *, frame: str = "frame", track_id: str = "id"
+) -> None:
+    """No two rows (restricted to ``mask``) share a (frame, id) pair; names both lines."""
+    idx = np.arange(len(table)) if mask is None else np.flatnonzero(mask)
+    if len(idx) < 2:
+        return
+    f, t, ln = table.col(frame)[idx], table.col(track_id)[idx], table.lines[idx]
+    order = np.lexsort((ln, t, f))  # by frame, id, then file order
+    f, t, ln, idx = f[order], t[order], ln[order], idx[order]
+    dup = (f[1:] == f[:-1]) & (t[1:] == t[:-1])  # (M-1,), row k+1 repeats row k
+    if dup.any():
+        k = np.flatnonzero(dup)
+        k = int(k[np.argmin(ln[k + 1])])  # the earliest line that repeats an earlier one
+        raise table.error(
+            int(idx[k + 1]),
+            track_id,
+            f"duplicate box for frame {_fmt(f[k])}, id {_fmt(t[k])} (first on line {ln[k]})",
+        )
+
+
+def check_frame_range(
+    table: Table, num_frames: int, sequence: str, *, frame: str = "frame"
+) -> None:
+    """Every row's frame is within 1..num_frames (the images of the sequence)."""
+    _first(
+        table,
+        table.col(frame) > num_frames,
+        frame,
+        lambda x: f"frame {_fmt(x)} is past the end of sequence {sequence} ({num_frames} frames)",
+    )
+
+
+def max_frame(*tables: Table | None, frame: str = "frame") -> int:
+    """The largest frame number in the tables (0 when they are all empty)."""
+    return max([int(t.col(frame).max()) for t in tables if t is not None and len(t)] or [0])
+
+
+def to_annotations(
+    table: Table,
+    *,
+    category: str | np.ndarray | int = 1,
+    score: str | np.ndarray | float | None = None,
+    truncation: str | np.ndarray | int | None = None,
+    occlusion: str | np.ndarray | float | None = None,
+    track_id: str | int = "id",
+) -> Annotations:
+    """Build :class:`Annotations` from a box table (``frame, id, left, top, width, height``).
+
+    Each of the other columns is a column name, an (N,) array, a constant, or None for the
+    data model's default (score 1, truncation and occlusion -1).
+    """
+    n = len(table)
+
+    def column(spec):
+        if spec is None:
+            return None
+        if isinstance(spec, str):
+            return table.col(spec)
+        arr = np.asarray(spec)
+        return np.broadcast_to(arr, (n,)) if arr.ndim == 0 else arr
+
+    ids = column(track_id)
+    boxes = np.stack([table.col(k) for k in ("left", "top", "width", "height")], axis=1)
+    return Annotations.from_arrays(
+        frame=table.col("frame"),
+        track_id=ids,
+        boxes=boxes.reshape(n, 4),
+        category=column(category),
+        score=column(score),
+        truncation=column(truncation),
+        occlusion=column(occlusion),
+    )
+
+
+# -- reader arguments -------------------------------------------------------------------------
+def select_sequences(
+    available: Iterable[str], requested: Iterable[str] | None, *, root: str | Path
+) -> list[str]:
+    """The requested sequence names (all of ``available`` when None), sorted.
+
+    Raises:
+        DataError: a requested name is not in ``available``; lists close matches.
+    """
+    available = sorted(set(available))
+    if requested is None:
+        return available
+    if isinstance(requested, str):
+        requested = [requested]
+    requested = list(dict.fromkeys(requested))
+    known = set(available)
+    for name in requested:
+        if name not in known:
+            close = difflib.get_close_matches(str(name), available, n=3, cutoff=0.6)
+            hint = f"; did you mean {', '.join(close)}?" if close else ""
+            listing = ", ".join(available[:10]) + (" ..." if len(available) > 10 else "")
+            raise DataError(
+                f"unknown sequence {name!r}{hint} (the data set has {len(available)}: "
+                f"{listing or 'none'})",
+                file=root,
+                field="sequences",
+            )
+    return sorted(requested)
