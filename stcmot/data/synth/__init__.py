@@ -1,0 +1,370 @@
+"""Synthetic UAV video in the VisDrone2019-MOT layout (``stcmot synth``), deterministic from a seed.
+
+A procedural world (textured ground, roads with lane markings, buildings, trees, an elevated
+road, crowded ignored regions) is viewed through a moving drone camera; small vehicles drive
+along the lanes and pedestrians wander. See ``docs/synthetic.md``.
+
+Layout written under ``out``::
+
+    sequences/synth_0000/0000001.jpg ...
+    annotations/synth_0000.txt          frame,id,left,top,w,h,score,category,truncation,occlusion
+    synth.json                          the config and per-sequence facts (night, look-alikes)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from stcmot.errors import StcmotError
+
+if TYPE_CHECKING:
+    from stcmot.data.synth.render import SynthSequence
+
+__all__ = [
+    "SynthConfig",
+    "synthesize",
+    "generate_sequence",
+    "sequence_name",
+    "add_cli_arguments",
+    "run_cli",
+]
+
+_GOLDEN = 0.6180339887498949
+_NAME = re.compile(r"synth_\d{4,}")
+_TMP = ".synth-tmp"
+MIN_SIZE = 64  # px, smallest frame width or height
+
+
+@dataclass
+class SynthConfig:
+    """What to generate. Knobs left at None are derived from ``difficulty``.
+
+    Attributes:
+        sequences: number of sequences (``synth_0000`` ...).
+        frames: frames per sequence.
+        size: ``(width, height)`` of the frames in pixels (at least 64 x 64). Training input
+            sizes must be multiples of 32; other frame sizes are letterboxed.
+        seed: the seed; sequence i depends only on (seed, i, the other fields), so more
+            sequences with the same seed start with the same ones.
+        density: scales the number of objects (about 30 per 640x384 frame at 1.0).
+        difficulty: 0..1, scales blur probability, occluders, night share, camera speed and
+            look-alikes.
+        night_fraction: share of night sequences (None: ``0.5 * difficulty``).
+        jpeg_quality: JPEG quality 1..100.
+        blur_probability: share of frames with motion blur (None: ``0.3 * difficulty``).
+        camera_speed: peak pan speed in image pixels per frame (None: ``0.6 + 4 * difficulty``).
+        lookalike_fraction: share of objects that copy the look of a nearby object of their
+            class (None: ``0.25 * difficulty``).
+        ignored_regions: ignored (crowded) regions per world (None: 0 to 2, from difficulty).
+    """
+
+    sequences: int = 4
+    frames: int = 60
+    size: tuple[int, int] = (640, 384)
+    seed: int = 0
+    density: float = 1.0
+    difficulty: float = 0.5
+    night_fraction: float | None = None
+    jpeg_quality: int = 90
+    blur_probability: float | None = None
+    camera_speed: float | None = None
+    lookalike_fraction: float | None = None
+    ignored_regions: int | None = None
+
+    def __post_init__(self) -> None:
+        self.size = tuple(int(v) for v in self.size)  # type: ignore[assignment]
+        checks = [
+            ("sequences", self.sequences >= 1, "at least 1"),
+            ("frames", self.frames >= 1, "at least 1"),
+            (
+                "size",
+                len(self.size) == 2 and min(self.size) >= MIN_SIZE,
+                f"(width, height), both >= {MIN_SIZE}",
+            ),
+            ("seed", self.seed >= 0, "a non-negative integer"),
+            ("density", self.density >= 0, ">= 0"),
+            ("difficulty", 0 <= self.difficulty <= 1, "in 0..1"),
+            (
+                "night_fraction",
+                self.night_fraction is None or 0 <= self.night_fraction <= 1,
+                "in 0..1",
+            ),
+            ("jpeg_quality", 1 <= self.jpeg_quality <= 100, "in 1..100"),
+            (
+                "blur_probability",
+                self.blur_probability is None or 0 <= self.blur_probability <= 1,
+                "in 0..1",
+            ),
+            ("camera_speed", self.camera_speed is None or self.camera_speed >= 0, ">= 0"),
+            (
+                "lookalike_fraction",
+                self.lookalike_fraction is None or 0 <= self.lookalike_fraction <= 1,
+                "in 0..1",
+            ),
+            ("ignored_regions", self.ignored_regions is None or self.ignored_regions >= 0, ">= 0"),
+        ]
+        for name, ok, expected in checks:
+            if not ok:
+                raise StcmotError(f"got {getattr(self, name)!r}, expected {expected}", field=name)
+
+    def night_share(self) -> float:
+        return 0.5 * self.difficulty if self.night_fraction is None else self.night_fraction
+
+    def is_night(self, index: int) -> bool:
+        """Whether sequence ``index`` is a night sequence.
+
+        A golden-ratio sequence with a seeded offset: about ``night_share()`` of any prefix
+        of sequences, and independent of the number of sequences.
+        """
+        share = self.night_share()
+        if share >= 1:
+            return True
+        offset = np.random.default_rng(
+            np.random.SeedSequence(self.seed, spawn_key=(2**31,))
+        ).random()
+        return bool((offset + index * _GOLDEN) % 1.0 < share)
+
+
+def sequence_name(index: int) -> str:
+    return f"synth_{index:04d}"
+
+
+def generate_sequence(config: SynthConfig, index: int) -> SynthSequence:
+    """Sequence ``index`` of ``config`` in memory: annotations now, frames via ``.render(f)``."""
+    from stcmot.data.synth.render import build_sequence
+
+    d = config.difficulty
+    return build_sequence(
+        sequence_name(index),
+        np.random.SeedSequence(config.seed, spawn_key=(index,)),
+        size=config.size,
+        frames=config.frames,
+        density=config.density,
+        difficulty=d,
+        night=config.is_night(index),
+        blur_probability=0.3 * d if config.blur_probability is None else config.blur_probability,
+        camera_speed=config.camera_speed,
+        lookalike_fraction=0.25 * d
+        if config.lookalike_fraction is None
+        else config.lookalike_fraction,
+        ignored_regions=config.ignored_regions,
+    )
+
+
+def synthesize(
+    out_dir: str | os.PathLike, config: SynthConfig | None = None, *, progress: bool = False
+) -> list[Path]:
+    """Write ``config.sequences`` sequences under ``out_dir`` in the VisDrone2019-MOT layout.
+
+    Each sequence's frames are written into ``out_dir/.synth-tmp`` and the folder is renamed
+    into ``sequences/`` when complete; its annotation file is written (atomically) after that,
+    and an older annotation file of the same name is deleted first. So a killed run leaves
+    either a complete sequence, or a sequence folder without annotations (which readers
+    reject), never a partial one with annotations. Existing ``synth_NNNN`` outputs with the
+    same names are replaced; nothing else under ``out_dir`` is touched.
+
+    Args:
+        out_dir: the data set root (created if missing).
+        config: what to generate (defaults: :class:`SynthConfig`).
+        progress: print one line per sequence to stderr.
+
+    Returns:
+        The sequence image folders, ``out_dir/sequences/synth_0000`` ...
+    """
+    import cv2
+
+    from stcmot._io import atomic_write
+    from stcmot.data.writers import write_visdrone
+
+    config = config or SynthConfig()
+    out = Path(out_dir)
+    seq_root, ann_root, tmp_root = out / "sequences", out / "annotations", out / _TMP
+    for p in (seq_root, ann_root, tmp_root):
+        p.mkdir(parents=True, exist_ok=True)
+    params = [int(cv2.IMWRITE_JPEG_QUALITY), int(config.jpeg_quality)]
+    paths, facts = [], []
+    for i in range(config.sequences):
+        start = time.perf_counter()
+        seq = generate_sequence(config, i)
+        tmp = Path(tempfile.mkdtemp(prefix=f"{seq.name}.", dir=tmp_root))
+        final = seq_root / seq.name
+        try:
+            for f in range(1, seq.num_frames + 1):
+                ok, buf = cv2.imencode(".jpg", seq.render(f), params)
+                if not ok:
+                    raise RuntimeError(f"JPEG encoding failed for {seq.name} frame {f}")
+                (tmp / f"{f:07d}.jpg").write_bytes(buf.tobytes())
+            (ann_root / f"{seq.name}.txt").unlink(missing_ok=True)
+            if final.exists():
+                old = Path(tempfile.mkdtemp(prefix=f"{seq.name}.old.", dir=tmp_root))
+                os.replace(final, old / seq.name)
+                shutil.rmtree(old)
+            os.replace(tmp, final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        write_visdrone(ann_root / f"{seq.name}.txt", seq.annotations)
+        paths.append(final)
+        objects = seq.annotations.category > 0
+        facts.append(
+            {
+                "name": seq.name,
+                "frames": seq.num_frames,
+                "night": seq.night,
+                "boxes": int(objects.sum()),
+                "tracks": int(np.unique(seq.annotations.track_id[objects]).size),
+                "blurred_frames": (np.flatnonzero(seq.blurred) + 1).tolist(),
+                "lookalike_ids": seq.lookalikes.tolist(),
+            }
+        )
+        if progress:
+            print(
+                f"{seq.name}: {seq.num_frames} frames, {facts[-1]['boxes']} boxes, "
+                f"{facts[-1]['tracks']} tracks{', night' if seq.night else ''} "
+                f"({time.perf_counter() - start:.1f} s)",
+                file=sys.stderr,
+            )
+    with atomic_write(out / "synth.json", "w") as fh:
+        json.dump(
+            {"generator": "stcmot.data.synth", "config": asdict(config), "sequences": facts},
+            fh,
+            indent=1,
+        )
+        fh.write("\n")
+    try:
+        tmp_root.rmdir()
+    except OSError:
+        pass  # left-overs of another, killed run
+    return paths
+
+
+# ----------------------------------------------------------------------------- command line
+
+
+def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``stcmot synth`` options."""
+    d = SynthConfig()
+    parser.add_argument(
+        "--out", required=True, help="data set root to write (VisDrone2019-MOT layout)"
+    )
+    parser.add_argument(
+        "--sequences",
+        type=int,
+        default=d.sequences,
+        help=f"number of sequences (default {d.sequences})",
+    )
+    parser.add_argument(
+        "--frames", type=int, default=d.frames, help=f"frames per sequence (default {d.frames})"
+    )
+    parser.add_argument(
+        "--size",
+        default=f"{d.size[0]}x{d.size[1]}",
+        help="frame size WxH in pixels, both >= 64 (default %(default)s)",
+    )
+    parser.add_argument("--seed", type=int, default=d.seed, help=f"random seed (default {d.seed})")
+    parser.add_argument(
+        "--density",
+        type=float,
+        default=d.density,
+        help="object density; 1.0 is about 30 objects per 640x384 frame",
+    )
+    parser.add_argument(
+        "--difficulty",
+        type=float,
+        default=d.difficulty,
+        help="0..1: blur, occlusion, night share, camera speed, look-alikes (default %(default)s)",
+    )
+    parser.add_argument(
+        "--night-fraction",
+        type=float,
+        default=None,
+        help="share of night sequences (default 0.5 * difficulty)",
+    )
+    parser.add_argument(
+        "--quality",
+        type=int,
+        default=d.jpeg_quality,
+        help=f"JPEG quality 1..100 (default {d.jpeg_quality})",
+    )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a previous synthetic data set in --out (deletes only its synth_* outputs)",
+    )
+
+
+def _parse_size(text: str) -> tuple[int, int]:
+    m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(text))
+    if not m:
+        raise StcmotError(f"expected WxH such as 640x384, got {text!r}", field="--size")
+    size = (int(m.group(1)), int(m.group(2)))
+    if min(size) < MIN_SIZE:
+        raise StcmotError(
+            f"both sides must be at least {MIN_SIZE} pixels, got {text!r}", field="--size"
+        )
+    return size
+
+
+_OPTION = {"jpeg_quality": "--quality", "night_fraction": "--night-fraction"}
+
+
+def _remove_previous(out: Path) -> None:
+    """Delete what an earlier ``stcmot synth`` wrote in ``out`` (its synth_* names only)."""
+    for p in sorted((out / "sequences").glob("synth_*")):
+        if p.is_dir() and _NAME.fullmatch(p.name):
+            shutil.rmtree(p)
+    for p in sorted((out / "annotations").glob("synth_*.txt")):
+        if _NAME.fullmatch(p.stem):
+            p.unlink()
+    (out / "synth.json").unlink(missing_ok=True)
+    shutil.rmtree(out / _TMP, ignore_errors=True)
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Run ``stcmot synth``; returns the exit code. Bad options raise :class:`StcmotError`."""
+    size = _parse_size(args.size)
+    try:
+        config = SynthConfig(
+            sequences=args.sequences,
+            frames=args.frames,
+            size=size,
+            seed=args.seed,
+            density=args.density,
+            difficulty=args.difficulty,
+            night_fraction=args.night_fraction,
+            jpeg_quality=args.quality,
+        )
+    except StcmotError as err:  # name the option, not the config field
+        name = err.field or ""
+        raise StcmotError(
+            err.message, field=_OPTION.get(name, "--" + name.replace("_", "-"))
+        ) from None
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise StcmotError("exists and is not a folder", field="--out", file=out)
+    if out.is_dir() and any(out.iterdir()):
+        if not args.overwrite:
+            raise StcmotError(
+                "the folder exists and is not empty; pass --overwrite to replace a previous synthetic data set",
+                field="--out",
+                file=out,
+            )
+        _remove_previous(out)
+    start = time.perf_counter()
+    paths = synthesize(out, config, progress=True)
+    print(
+        f"wrote {len(paths)} sequences x {config.frames} frames to {out} in {time.perf_counter() - start:.1f} s"
+    )
+    return 0
