@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import difflib
+import fnmatch
 import functools
 import importlib
-import fnmatch
 import inspect
 import re
 from collections.abc import Callable, Mapping
@@ -64,7 +64,11 @@ class Registry:
 
     # -- registration -------------------------------------------------------------------------
     def register(
-        self, obj: Callable[..., Any] | str | None = None, *, name: str | None = None, override: bool = False
+        self,
+        obj: Callable[..., Any] | str | None = None,
+        *,
+        name: str | None = None,
+        override: bool = False,
     ):
         """Register a class or builder function, as ``@REG.register`` or ``@REG.register("name")``.
 
@@ -157,7 +161,9 @@ class Registry:
             if not isinstance(name, str):
                 raise RegistryError(f"a plugin spec needs a string 'name' key, got {dict(spec)!r}")
             return name, {k: v for k, v in kwargs.items() if v is not None}
-        raise RegistryError(f"a plugin spec is a name or a mapping with 'name', got {type(spec).__name__}")
+        raise RegistryError(
+            f"a plugin spec is a name or a mapping with 'name', got {type(spec).__name__}"
+        )
 
     def check(self, spec: str | Mapping[str, Any], **extra: Any) -> None:
         """Validate a spec without building it: the name exists and the kwargs are accepted."""

@@ -9,7 +9,7 @@ plugin's own signature by its registry.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Literal, Union
+from typing import Any, Literal
 
 MISSING = "???"  # OmegaConf's mandatory-value marker
 
@@ -28,7 +28,7 @@ class AugmentSection:
 
     enabled: bool = True
     pair_consistent: bool = True  # one draw for both frames; False = official independent draws
-    hsv: Union[list[float], None] = field(default_factory=lambda: [0.5, 1.5])  # S, V factor range
+    hsv: list[float] | None = field(default_factory=lambda: [0.5, 1.5])  # S, V factor range
     degrees: float = 5.0
     translate: float = 0.1
     scale: list[float] = field(default_factory=lambda: [0.5, 1.2])
@@ -40,26 +40,28 @@ class AugmentSection:
 class DataSection:
     """Where the data is, which classes are trained, and how pairs are sampled."""
 
-    format: Union[str, None] = None  # a reader in the `datasets` registry; None = auto-detect
+    format: str | None = None  # a reader in the `datasets` registry; None = auto-detect
     train: str = MISSING  # data set root of the training split
-    val: Union[str, None] = None
-    test: Union[str, None] = None
-    train_sequences: Union[list[str], None] = None  # restrict to these sequence names
-    val_sequences: Union[list[str], None] = None
-    test_sequences: Union[list[str], None] = None
+    val: str | None = None
+    test: str | None = None
+    train_sequences: list[str] | None = None  # restrict to these sequence names
+    val_sequences: list[str] | None = None
+    test_sequences: list[str] | None = None
     # Synthetic data: when set and `train` does not exist yet, `stcmot fit` first writes a
     # data set there with `stcmot synth` (keys of stcmot.data.synth.SynthConfig).
-    synth: Union[dict, None] = None
+    synth: dict | None = None
     require_images: bool = True
     # Class index i is trained from the data set categories classes[i] (an id or a list of ids
     # merged into one class). VisDrone: the paper's 10 classes; UAVDT: one "vehicle" class.
-    classes: list[Union[int, list[int]]] = field(default_factory=lambda: list(range(1, 11)))
+    classes: list[int | list[int]] = field(default_factory=lambda: list(range(1, 11)))
     num_classes: int = 10
-    untrained: Literal["ignore", "drop"] = "ignore"  # categories not in `classes`: masked or dropped
-    drop_occlusion: Union[float, None] = 2  # official: VisDrone boxes with occlusion == 2 skipped
+    untrained: Literal["ignore", "drop"] = (
+        "ignore"  # categories not in `classes`: masked or dropped
+    )
+    drop_occlusion: float | None = 2  # official: VisDrone boxes with occlusion == 2 skipped
     input_size: list[int] = field(default_factory=lambda: [608, 1088])  # (height, width), x32
     batch_size: int = 16
-    val_batch_size: Union[int, None] = None
+    val_batch_size: int | None = None
     num_workers: int = 4
     max_objects: int = 200  # official K: target slots per frame
     sampler: Spec = _spec("adjacent", max_gap=3)
@@ -72,12 +74,12 @@ class ModelSection:
     """The network composition (backbone -> neck -> heads -> temporal heads)."""
 
     backbone: Spec = _spec("dla34")
-    neck: Union[Spec, None] = None
+    neck: Spec | None = None
     heads: dict = field(default_factory=dict)  # head key -> spec or null
     num_classes: int = 10
     reid_dim: int = 128
     head_conv: int = 256
-    weights: Union[str, None] = None  # local checkpoint / pretrained file
+    weights: str | None = None  # local checkpoint / pretrained file
     loss: dict = field(default_factory=dict)
     decode: dict = field(default_factory=dict)
 
@@ -97,7 +99,7 @@ class OptimSection:
 
 @dataclass
 class CheckpointSection:
-    monitor: Union[str, None] = None
+    monitor: str | None = None
     mode: Literal["min", "max"] = "min"
     save_last: bool = True
     every_n_epochs: int = 1
@@ -114,14 +116,14 @@ class CallbacksSection:
 @dataclass
 class EvalSection:
     protocol: Literal["visdrone", "uavdt", "mot"] = "visdrone"
-    classes: Union[list[int], None] = None  # None = the protocol's own classes
+    classes: list[int] | None = None  # None = the protocol's own classes
     iou_threshold: float = 0.5
 
 
 @dataclass
 class RunSection:
     root: str = "runs"  # runs go to <root>/<verb>/<name>
-    name: Union[str, None] = None  # default: the recipe's name
+    name: str | None = None  # default: the recipe's name
     exist_ok: bool = False  # reuse the folder instead of adding -2, -3, ...
 
 

@@ -26,7 +26,10 @@ class _Parser(argparse.ArgumentParser):
 def _add_recipe(p: argparse.ArgumentParser, required: bool = True) -> None:
     p.add_argument("--recipe", "-r", required=required, help="bundled recipe name or YAML path")
     p.add_argument(
-        "overrides", nargs="*", metavar="key=value", help="recipe overrides, e.g. trainer.max_epochs=2"
+        "overrides",
+        nargs="*",
+        metavar="key=value",
+        help="recipe overrides, e.g. trainer.max_epochs=2",
     )
 
 
@@ -51,7 +54,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--ckpt", help="checkpoint to start from (validate/test: to evaluate)")
         p.add_argument("--name", help="run name (default: the recipe's name)")
         if verb == "fit":
-            p.add_argument("--resume", help="continue an interrupted run (a run folder or last.ckpt)")
+            p.add_argument(
+                "--resume", help="continue an interrupted run (a run folder or last.ckpt)"
+            )
 
     p = sub.add_parser("track", help="track objects in videos, image folders or data sets")
     _add_common(p)
@@ -64,7 +69,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="folder for <seq>.txt results (default: a new run folder)")
     p.add_argument("--format", choices=("visdrone", "mot"), default="visdrone")
     p.add_argument("--video", action="store_true", help="also render an MP4 per sequence")
-    p.add_argument("--resume", action="store_true", help="skip sequences whose results are complete")
+    p.add_argument(
+        "--resume", action="store_true", help="skip sequences whose results are complete"
+    )
 
     p = sub.add_parser("eval", help="score tracking results with the official protocols")
     _add_common(p)
@@ -80,7 +87,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", choices=("onnx",), default="onnx")
     p.add_argument("--input-size", help="HxW, e.g. 608x1088")
 
-    p = sub.add_parser("synth", help="write a synthetic UAV data set (JPEG frames + VisDrone annotations)")
+    p = sub.add_parser(
+        "synth", help="write a synthetic UAV data set (JPEG frames + VisDrone annotations)"
+    )
     _add_common(p)
     from stcmot.data import synth
 
@@ -110,7 +119,9 @@ def cmd_fit(args) -> int:
     from stcmot.config import load_recipe
 
     load_recipe(args.recipe, args.overrides)  # typos fail here, before any work
-    return _not_available(args.verb, "the STCMOT network and its training are being built (issue 3)")
+    return _not_available(
+        args.verb, "the STCMOT network and its training are being built (issue 3)"
+    )
 
 
 def cmd_track(args) -> int:

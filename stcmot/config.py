@@ -16,6 +16,7 @@ import difflib
 import inspect
 import os
 import re
+import types
 import typing
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -36,6 +37,7 @@ __all__ = [
 ]
 
 _CLI = "command line"
+_UNIONS = (Union, types.UnionType)
 _KEY_RE = re.compile(r"^[A-Za-z_][\w-]*(\.[A-Za-z_0-9][\w-]*)*$")
 
 
@@ -106,7 +108,9 @@ def _read_yaml(path: Path) -> tuple[dict, dict[str, int]]:
     if data is None:
         return {}, {}
     if not isinstance(data, dict):
-        raise RecipeError(f"a recipe must be a mapping of sections, got {type(data).__name__}", file=path)
+        raise RecipeError(
+            f"a recipe must be a mapping of sections, got {type(data).__name__}", file=path
+        )
     lines: dict[str, int] = {}
 
     def walk(n, prefix: str) -> None:
@@ -225,13 +229,19 @@ def _load_file(path: Path, loaded: _Loaded, stack: tuple[Path, ...]) -> None:
         if isinstance(bases, str):
             bases = [bases]
         if not isinstance(bases, list) or not all(isinstance(b, str) for b in bases):
-            raise RecipeError("base: expected a recipe name or a list of names", file=path,
-                              line=lines.get("base"), field="base")
+            raise RecipeError(
+                "base: expected a recipe name or a list of names",
+                file=path,
+                line=lines.get("base"),
+                field="base",
+            )
         for b in bases:
             try:
                 base_path = find_recipe(b, relative_to=path.parent)
             except RecipeError as exc:
-                raise RecipeError(exc.message, file=path, line=lines.get("base"), field="base") from None
+                raise RecipeError(
+                    exc.message, file=path, line=lines.get("base"), field="base"
+                ) from None
             _load_file(base_path, loaded, (*stack, real))
     loaded.files.append(path)
     loaded.add(data, str(path), lines)
@@ -244,7 +254,7 @@ def _type_name(tp: Any) -> str:
         return "a plugin name or {name: ..., ...}"
     if tp is dict or origin is dict:
         return "a mapping"
-    if origin is Union:
+    if origin in _UNIONS:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         names = " or ".join(_type_name(a) for a in args)
         return names + (" or null" if len(args) < len(typing.get_args(tp)) else "")
@@ -263,14 +273,16 @@ def _matches(value: Any, tp: Any) -> bool:
     origin = typing.get_origin(tp)
     if tp is Any:
         return True
-    if origin is Union:
+    if origin in _UNIONS:
         return any(_matches(value, a) for a in typing.get_args(tp))
     if tp is type(None):
         return value is None
     if origin is Literal:
         return value in typing.get_args(tp)
     if tp is _schema.Spec:
-        return isinstance(value, str) or (isinstance(value, dict) and isinstance(value.get("name"), str))
+        return isinstance(value, str) or (
+            isinstance(value, dict) and isinstance(value.get("name"), str)
+        )
     if tp is dict or origin is dict or dataclasses.is_dataclass(tp):
         return isinstance(value, dict)
     if origin is list:
@@ -306,7 +318,9 @@ def _validate(value: Any, tp: Any, key: str, loaded: _Loaded) -> None:
             if k not in hints:
                 close = difflib.get_close_matches(str(k), list(hints), n=3, cutoff=0.6)
                 hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-                fail(f"unknown key{hint} (valid keys: {', '.join(hints)})", f"{key}.{k}".lstrip("."))
+                fail(
+                    f"unknown key{hint} (valid keys: {', '.join(hints)})", f"{key}.{k}".lstrip(".")
+                )
         for k, sub_tp in hints.items():
             _validate(value.get(k), sub_tp, f"{key}.{k}".lstrip("."), loaded)
         return
@@ -333,7 +347,10 @@ def _check_semantics(tree: dict, loaded: _Loaded) -> None:
     data = tree["data"]
     size = data["input_size"]
     if len(size) != 2 or any(s <= 0 or s % 32 for s in size):
-        fail(f"expected [height, width], both positive multiples of 32, got {size}", "data.input_size")
+        fail(
+            f"expected [height, width], both positive multiples of 32, got {size}",
+            "data.input_size",
+        )
     if len(data["classes"]) != data["num_classes"]:
         fail(
             f"data.classes lists {len(data['classes'])} classes but data.num_classes is {data['num_classes']}",
@@ -360,7 +377,12 @@ def _check_trainer(tree: dict, loaded: _Loaded) -> None:
             close = difflib.get_close_matches(k, accepted, n=3, cutoff=0.6)
             hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
             file, line = loaded.where(f"trainer.{k}")
-            raise RecipeError(f"not a lightning.Trainer argument{hint}", file=file, line=line, field=f"trainer.{k}")
+            raise RecipeError(
+                f"not a lightning.Trainer argument{hint}",
+                file=file,
+                line=line,
+                field=f"trainer.{k}",
+            )
 
 
 def _plugin_values(tree: dict) -> Iterable[tuple[str, Any, str]]:
@@ -377,7 +399,9 @@ def _plugin_values(tree: dict) -> Iterable[tuple[str, Any, str]]:
             yield head, node, kind
 
 
-def check_plugins(tree: dict, kinds: Iterable[str] | None = None, loaded: _Loaded | None = None) -> None:
+def check_plugins(
+    tree: dict, kinds: Iterable[str] | None = None, loaded: _Loaded | None = None
+) -> None:
     """Check every plugin spec in the recipe against its registry (names and kwargs)."""
     from stcmot._registry import all_registries
 
@@ -389,7 +413,11 @@ def check_plugins(tree: dict, kinds: Iterable[str] | None = None, loaded: _Loade
         try:
             regs[kind].check(spec)
         except RegistryError as exc:
-            file, line = loaded.where(key if exc.field is None else f"{key}.{exc.field}") if loaded else (None, None)
+            file, line = (
+                loaded.where(key if exc.field is None else f"{key}.{exc.field}")
+                if loaded
+                else (None, None)
+            )
             field = key if exc.field is None else f"{key}.{exc.field}"
             raise RecipeError(exc.message, file=file, line=line, field=field) from None
 
@@ -422,7 +450,11 @@ def load_recipe(
     loaded = _Loaded()
     loaded.add(dataclasses.asdict(_schema.Recipe()), "defaults", {})
     if isinstance(recipe, Mapping) or type(recipe).__module__.startswith("omegaconf"):
-        data = OmegaConf.to_container(recipe) if not isinstance(recipe, dict) else copy.deepcopy(recipe)
+        data = (
+            OmegaConf.to_container(recipe)
+            if not isinstance(recipe, dict)
+            else copy.deepcopy(recipe)
+        )
         data.pop("base", None)
         loaded.add(data, "<recipe mapping>", {})
         default_name = str(data.get("name", "recipe"))
@@ -448,7 +480,9 @@ def load_recipe(
         key = str(getattr(exc, "full_key", "") or "")
         file, line = loaded.where(key) if key else (None, None)
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise RecipeError(f"cannot resolve interpolation: {msg}", file=file, line=line, field=key or None) from None
+        raise RecipeError(
+            f"cannot resolve interpolation: {msg}", file=file, line=line, field=key or None
+        ) from None
     _validate(resolved, _schema.Recipe, "", loaded)
     _check_semantics(resolved, loaded)
     if check_trainer:

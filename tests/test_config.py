@@ -8,8 +8,15 @@ from stcmot.config import find_recipe, list_recipes, load_recipe, parse_override
 from stcmot.errors import RecipeError
 
 BUNDLED = {
-    "synthetic", "visdrone", "visdrone-fairmot", "visdrone-tebm", "visdrone-tdrm",
-    "uavdt", "uavdt-fairmot", "uavdt-tebm", "uavdt-tdrm",
+    "synthetic",
+    "visdrone",
+    "visdrone-fairmot",
+    "visdrone-tebm",
+    "visdrone-tdrm",
+    "uavdt",
+    "uavdt-fairmot",
+    "uavdt-tebm",
+    "uavdt-tdrm",
 }
 
 
@@ -37,7 +44,9 @@ def test_paper_hyper_parameters():
 
 
 def test_ablation_overlays_table_ii():
-    heads = {n: {k for k, v in load_recipe(n).model.heads.items() if v is not None} for n in BUNDLED}
+    heads = {
+        n: {k for k, v in load_recipe(n).model.heads.items() if v is not None} for n in BUNDLED
+    }
     for ds in ("visdrone", "uavdt"):
         assert heads[f"{ds}-fairmot"] == {"det", "reid"}
         assert heads[f"{ds}-tebm"] == {"det", "reid", "tebm"}
@@ -46,7 +55,9 @@ def test_ablation_overlays_table_ii():
 
 
 def test_overrides_and_interpolation():
-    cfg = load_recipe("visdrone", ["trainer.max_epochs=2", "data.classes=[1,4,5,6,9]", "data.num_classes=5"])
+    cfg = load_recipe(
+        "visdrone", ["trainer.max_epochs=2", "data.classes=[1,4,5,6,9]", "data.num_classes=5"]
+    )
     assert cfg.trainer.max_epochs == 2
     assert cfg.model.num_classes == 5  # ${data.num_classes}
     cfg = load_recipe("visdrone", ["tracker=sort"])
@@ -132,7 +143,9 @@ def test_bad_override_syntax_and_bad_yaml(tmp_path):
     (tmp_path / "bad.yaml").write_text("data: [1\n")
     assert "invalid YAML" in _error(tmp_path / "bad.yaml").message
     assert parse_overrides(["a.b=[1, 2]", "c=null", "d=x y"]) == [
-        ("a.b", [1, 2], "a.b=[1, 2]"), ("c", None, "c=null"), ("d", "x y", "d=x y")
+        ("a.b", [1, 2], "a.b=[1, 2]"),
+        ("c", None, "c=null"),
+        ("d", "x y", "d=x y"),
     ]
 
 
@@ -149,7 +162,9 @@ def test_unknown_recipe_lists_close_matches():
 def test_plugin_check_names_the_key():
     with pytest.raises(RecipeError) as exc:
         load_recipe("visdrone", ["data.sampler.max_gapp=2"], plugins=["samplers"])
-    assert exc.value.field == "data.sampler.max_gapp" and "did you mean 'max_gap'" in exc.value.message
+    assert (
+        exc.value.field == "data.sampler.max_gapp" and "did you mean 'max_gap'" in exc.value.message
+    )
     with pytest.raises(RecipeError) as exc:
         load_recipe("visdrone", ["data.sampler=adjacnt"], plugins=["samplers"])
     assert "did you mean 'adjacent'" in exc.value.message

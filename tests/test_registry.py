@@ -131,9 +131,22 @@ def test_entry_point_plugin_from_installed_distribution(tmp_path):
     (src / "stcmot_demo_plugin" / "__init__.py").write_text(PLUGIN_MODULE)
     site = tmp_path / "site"
     subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-         "--no-index", "--target", str(site), str(src)],
-        check=True, capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "--target",
+            str(site),
+            str(src),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     assert any(p.name.endswith(".dist-info") for p in site.iterdir())
     script = textwrap.dedent(

@@ -97,7 +97,11 @@ class PairDataModule(L.LightningDataModule):
     def setup(self, stage: str | None = None) -> None:
         if stage in (None, "fit") and "train" not in self.datasets:
             self.datasets["train"] = self._dataset("train", train=True)
-        if stage in (None, "fit", "validate") and self.cfg.get("val") and "val" not in self.datasets:
+        if (
+            stage in (None, "fit", "validate")
+            and self.cfg.get("val")
+            and "val" not in self.datasets
+        ):
             self.datasets["val"] = self._dataset("val", train=False)
         if stage in (None, "test") and self.cfg.get("test") and "test" not in self.datasets:
             self.datasets["test"] = self._dataset("test", train=False)
@@ -105,9 +109,15 @@ class PairDataModule(L.LightningDataModule):
     # -- loaders -------------------------------------------------------------------------------
     def _loader(self, split: str, train: bool) -> DataLoader:
         if split not in self.datasets:
-            raise DataError(f"no {split} data: set data.{split} in the recipe", field=f"data.{split}")
+            raise DataError(
+                f"no {split} data: set data.{split} in the recipe", field=f"data.{split}"
+            )
         workers = int(self.cfg["num_workers"])
-        batch = self.cfg["batch_size"] if train else (self.cfg.get("val_batch_size") or self.cfg["batch_size"])
+        batch = (
+            self.cfg["batch_size"]
+            if train
+            else (self.cfg.get("val_batch_size") or self.cfg["batch_size"])
+        )
         return DataLoader(
             self.datasets[split],
             batch_size=int(batch),

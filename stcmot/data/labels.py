@@ -18,8 +18,18 @@ from stcmot.data.sequence import Annotations, Sequence
 from stcmot.errors import StcmotError
 
 VISDRONE_CATEGORIES = {
-    0: "ignored-region", 1: "pedestrian", 2: "people", 3: "bicycle", 4: "car", 5: "van",
-    6: "truck", 7: "tricycle", 8: "awning-tricycle", 9: "bus", 10: "motor", 11: "others",
+    0: "ignored-region",
+    1: "pedestrian",
+    2: "people",
+    3: "bicycle",
+    4: "car",
+    5: "van",
+    6: "truck",
+    7: "tricycle",
+    8: "awning-tricycle",
+    9: "bus",
+    10: "motor",
+    11: "others",
 }
 VISDRONE_EVALUATED = (1, 4, 5, 6, 9)  # Task 4b classes
 UAVDT_CATEGORIES = {1: "car", 2: "truck", 3: "bus"}
@@ -39,12 +49,18 @@ class ClassMap:
 
     @classmethod
     def from_recipe(cls, classes: Seq, untrained: str = "ignore") -> ClassMap:
-        groups = tuple(tuple(int(c) for c in (g if isinstance(g, (list, tuple)) else [g])) for g in classes)
+        groups = tuple(
+            tuple(int(c) for c in (g if isinstance(g, (list, tuple)) else [g])) for g in classes
+        )
         flat = [c for g in groups for c in g]
         if len(flat) != len(set(flat)):
-            raise StcmotError(f"a category appears in two classes: {list(classes)}", field="data.classes")
+            raise StcmotError(
+                f"a category appears in two classes: {list(classes)}", field="data.classes"
+            )
         if untrained not in ("ignore", "drop"):
-            raise StcmotError(f"expected 'ignore' or 'drop', got {untrained!r}", field="data.untrained")
+            raise StcmotError(
+                f"expected 'ignore' or 'drop', got {untrained!r}", field="data.untrained"
+            )
         return cls(groups, untrained)
 
     @property
@@ -98,7 +114,9 @@ def _concat(parts: list[Annotations]) -> Annotations:
     parts = [p for p in parts if len(p)]
     if not parts:
         return Annotations.empty()
-    cols = {k: np.concatenate([getattr(p, k) for p in parts]) for k in Annotations.__dataclass_fields__}
+    cols = {
+        k: np.concatenate([getattr(p, k) for p in parts]) for k in Annotations.__dataclass_fields__
+    }
     return Annotations.from_arrays(**cols)
 
 
@@ -132,7 +150,9 @@ def label_sequences(
         ignored = ~trained if class_map.untrained == "ignore" else np.zeros_like(trained)
         low_score = ann.score <= 0  # GT "ignore" flag (VisDrone score 0, MOT flag 0)
         occluded = (
-            ann.occlusion >= drop_occlusion if drop_occlusion is not None else np.zeros_like(trained)
+            ann.occlusion >= drop_occlusion
+            if drop_occlusion is not None
+            else np.zeros_like(trained)
         )
         drop = trained & (low_score | occluded)
         keep = trained & ~drop

@@ -81,7 +81,9 @@ class FramePairDataset(Dataset):
         self.sequences = list(sequences)
         for ls in self.sequences:
             if not ls.sequence.has_images:
-                raise DataError("sequence has no images; training needs frames", field=ls.sequence.name)
+                raise DataError(
+                    "sequence has no images; training needs frames", field=ls.sequence.name
+                )
         self.num_classes = int(num_classes)
         self.input_size = (int(input_size[0]), int(input_size[1]))
         self.sampler = sampler
@@ -119,21 +121,33 @@ class FramePairDataset(Dataset):
         img_p = img_t if p == t else read_image(ls.sequence.frame_path(p))
         (bp, cp, ip), (bt, ct, it) = ls.frame_objects(p), ls.frame_objects(t)
         pair = augment_pair(
-            (img_p, img_t), (bp, bt), (ls.frame_ignore(p), ls.frame_ignore(t)),
-            self.input_size, self.augment, rng,
+            (img_p, img_t),
+            (bp, bt),
+            (ls.frame_ignore(p), ls.frame_ignore(t)),
+            self.input_size,
+            self.augment,
+            rng,
         )
         tp = self._targets(pair.prev, cp, ip)
         tt = self._targets(pair.cur, ct, it)
         meta = {
-            "sequence": s, "frame": t, "prev_frame": p,
-            "num_objects": tt.num_objects, "truncated": tt.truncated,
+            "sequence": s,
+            "frame": t,
+            "prev_frame": p,
+            "num_objects": tt.num_objects,
+            "truncated": tt.truncated,
         }
         return {"prev": _frame_dict(pair.prev, tp), "cur": _frame_dict(pair.cur, tt), "meta": meta}
 
     def _targets(self, frame: AugmentedFrame, cls: np.ndarray, ids: np.ndarray) -> FrameTargets:
         return build_targets(
-            frame.boxes, cls[frame.keep], ids[frame.keep], frame.ignore,
-            num_classes=self.num_classes, input_size=self.input_size, max_objects=self.max_objects,
+            frame.boxes,
+            cls[frame.keep],
+            ids[frame.keep],
+            frame.ignore,
+            num_classes=self.num_classes,
+            input_size=self.input_size,
+            max_objects=self.max_objects,
         )
 
 

@@ -49,7 +49,9 @@ class AdjacentSampler(PairSampler):
         self.max_gap = _check_gap("max_gap", max_gap)
         self.min_gap = _check_gap("min_gap", min_gap)
         if self.min_gap > self.max_gap:
-            raise StcmotError(f"min_gap {min_gap} is larger than max_gap {max_gap}", field="min_gap")
+            raise StcmotError(
+                f"min_gap {min_gap} is larger than max_gap {max_gap}", field="min_gap"
+            )
 
     def previous(self, frames, num_frames: int, rng: np.random.Generator) -> np.ndarray:
         t = np.asarray(frames, dtype=np.int64)  # (N,)

@@ -65,12 +65,18 @@ class Annotations:
             track_id=np.asarray(track_id, dtype=np.int64).reshape(n),
             boxes=np.asarray(boxes, dtype=np.float32).reshape(n, 4),
             category=np.asarray(category, dtype=np.int16).reshape(n),
-            score=np.ones(n, np.float32) if score is None else np.asarray(score, np.float32).reshape(n),
+            score=np.ones(n, np.float32)
+            if score is None
+            else np.asarray(score, np.float32).reshape(n),
             truncation=(
-                np.full(n, -1, np.int8) if truncation is None else np.asarray(truncation, np.int8).reshape(n)
+                np.full(n, -1, np.int8)
+                if truncation is None
+                else np.asarray(truncation, np.int8).reshape(n)
             ),
             occlusion=(
-                np.full(n, -1, np.float32) if occlusion is None else np.asarray(occlusion, np.float32).reshape(n)
+                np.full(n, -1, np.float32)
+                if occlusion is None
+                else np.asarray(occlusion, np.float32).reshape(n)
             ),
         )
         if sort and n:

@@ -11,11 +11,18 @@ from stcmot.data.labels import ClassMap, label_sequences
 def _seq(name, rows, ignore_rows=()):
     a = np.array(rows, dtype=np.float64).reshape(-1, 10)
     ann = Annotations.from_arrays(
-        frame=a[:, 0], track_id=a[:, 1], boxes=a[:, 2:6], score=a[:, 6], category=a[:, 7],
-        truncation=a[:, 8], occlusion=a[:, 9],
+        frame=a[:, 0],
+        track_id=a[:, 1],
+        boxes=a[:, 2:6],
+        score=a[:, 6],
+        category=a[:, 7],
+        truncation=a[:, 8],
+        occlusion=a[:, 9],
     )
     ig = np.array(ignore_rows, dtype=np.float64).reshape(-1, 10)
-    ignore = Annotations.from_arrays(frame=ig[:, 0], track_id=ig[:, 1], boxes=ig[:, 2:6], category=ig[:, 7])
+    ignore = Annotations.from_arrays(
+        frame=ig[:, 0], track_id=ig[:, 1], boxes=ig[:, 2:6], category=ig[:, 7]
+    )
     return Sequence(name, "visdrone", 3, (100, 80), (), ann, ignore)
 
 
@@ -26,12 +33,15 @@ def test_class_map_groups_and_untrained():
 
 
 def test_identities_are_contiguous_per_class_across_sequences():
-    a = _seq("b_seq", [
-        [1, 7, 0, 0, 5, 5, 1, 4, 0, 0],
-        [2, 7, 1, 0, 5, 5, 1, 4, 0, 0],
-        [1, 3, 10, 10, 5, 5, 1, 4, 0, 0],
-        [1, 7, 20, 20, 4, 8, 1, 1, 0, 0],  # same raw id, other class: its own numbering
-    ])
+    a = _seq(
+        "b_seq",
+        [
+            [1, 7, 0, 0, 5, 5, 1, 4, 0, 0],
+            [2, 7, 1, 0, 5, 5, 1, 4, 0, 0],
+            [1, 3, 10, 10, 5, 5, 1, 4, 0, 0],
+            [1, 7, 20, 20, 4, 8, 1, 1, 0, 0],  # same raw id, other class: its own numbering
+        ],
+    )
     b = _seq("a_seq", [[1, 50, 0, 0, 5, 5, 1, 4, 0, 0]])
     labelled, num_ids = label_sequences([a, b], ClassMap.from_recipe([1, 4]))
     assert [ls.sequence.name for ls in labelled] == ["a_seq", "b_seq"]  # sorted by name
@@ -44,12 +54,16 @@ def test_identities_are_contiguous_per_class_across_sequences():
 
 
 def test_untrained_occluded_and_score0_become_ignore():
-    s = _seq("s", [
-        [1, 1, 0, 0, 5, 5, 1, 4, 0, 0],   # trained car
-        [1, 2, 10, 0, 5, 5, 1, 2, 0, 0],  # people: not trained -> ignore
-        [1, 3, 20, 0, 5, 5, 1, 4, 0, 2],  # heavy occlusion -> ignore
-        [1, 4, 30, 0, 5, 5, 0, 4, 0, 0],  # score 0 -> ignore
-    ], ignore_rows=[[1, 0, 40, 0, 6, 6, 0, 0, 0, 0]])
+    s = _seq(
+        "s",
+        [
+            [1, 1, 0, 0, 5, 5, 1, 4, 0, 0],  # trained car
+            [1, 2, 10, 0, 5, 5, 1, 2, 0, 0],  # people: not trained -> ignore
+            [1, 3, 20, 0, 5, 5, 1, 4, 0, 2],  # heavy occlusion -> ignore
+            [1, 4, 30, 0, 5, 5, 0, 4, 0, 0],  # score 0 -> ignore
+        ],
+        ignore_rows=[[1, 0, 40, 0, 6, 6, 0, 0, 0, 0]],
+    )
     (ls,), _ = label_sequences([s], ClassMap.from_recipe([1, 4]), drop_occlusion=2)
     assert ls.objects.track_id.tolist() == [1]
     assert sorted(ls.frame_ignore(1)[:, 0].tolist()) == [10, 20, 30, 40]

@@ -1,0 +1,146 @@
+"""The pair data set and the LightningDataModule on a small synthetic data set."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from stcmot import load_recipe, load_sequences
+from stcmot.data.datamodule import PairDataModule
+from stcmot.data.synth import SynthConfig, synthesize
+
+
+@pytest.fixture(scope="module")
+def synth_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synth")
+    synthesize(root / "train", SynthConfig(sequences=2, frames=12, size=(320, 192), seed=5))
+    synthesize(root / "one", SynthConfig(sequences=1, frames=1, size=(320, 192), seed=6))
+    return root
+
+
+def _dm(root, *overrides):
+    cfg = load_recipe(
+        "synthetic",
+        [
+            f"data.train={root}/train",
+            "data.val=null",
+            "data.synth=null",
+            "data.input_size=[96,160]",
+            "data.batch_size=3",
+            *overrides,
+        ],
+    )
+    dm = PairDataModule.from_recipe(cfg)
+    dm.prepare_data()
+    dm.setup("fit")
+    return dm
+
+
+def test_pairs_respect_the_sampler(synth_root):
+    for spec, max_gap in (
+        ("{name: adjacent, max_gap: 3}", 3),
+        ("{name: official}", 5),
+        ("{name: fixed, gap: 2}", 2),
+    ):
+        ds = _dm(synth_root, f"data.sampler={spec}").datasets["train"]
+        assert len(ds) == 24  # every frame of both sequences is a sample
+        gaps = []
+        for _ in range(3):
+            for i in range(len(ds)):
+                s, p, t = ds.pair_frames(i, ds._rng(i))
+                assert 1 <= p <= t and t - p <= max_gap
+                assert p < t or t == 1  # only the first frame pairs with itself
+                gaps.append(t - p)
+        assert max(gaps) == max_gap
+
+
+def test_batch_shapes_and_targets(synth_root):
+    dm = _dm(synth_root)
+    batch = next(iter(dm.train_dataloader()))
+    for key in ("prev", "cur"):
+        f = batch[key]
+        assert f["image"].shape == (3, 3, 96, 160) and f["image"].dtype == torch.float32
+        assert 0.0 <= float(f["image"].min()) and float(f["image"].max()) <= 1.0
+        assert f["hm"].shape == (3, 10, 24, 40) and f["ignore"].shape == (3, 24, 40)
+        assert f["wh"].shape == (3, 128, 2) and f["ind"].shape == (3, 128)
+        # every filled slot has a Gaussian peak of 1 at its centre in its class channel
+        m = f["mask"].bool()
+        b, k = torch.nonzero(m, as_tuple=True)
+        ind, cls = f["ind"][b, k], f["cls"][b, k]
+        peaks = f["hm"].flatten(2)[b, cls, ind]
+        assert torch.all(peaks == 1.0)
+        assert torch.all(f["ids"][b, k] >= 0)
+    assert torch.all(batch["meta"]["frame"] - batch["meta"]["prev_frame"] <= 3)
+
+
+def test_identities_cover_the_training_labels(synth_root):
+    dm = _dm(synth_root)
+    seqs = load_sequences(synth_root / "train")
+    cats = np.concatenate([s.annotations.category for s in seqs])
+    ids = np.concatenate([s.annotations.track_id + 100000 * i for i, s in enumerate(seqs)])
+    occl = np.concatenate([s.annotations.occlusion for s in seqs])
+    keep = occl < 2  # the recipe's drop_occlusion: 2
+    expected = [len(np.unique(ids[keep & (cats == c)])) for c in range(1, 11)]
+    assert dm.num_ids == expected
+    ls = dm.datasets["train"].sequences[0]
+    for c in range(10):
+        got = ls.identity[ls.cls == c]
+        if len(got):
+            assert got.min() >= 0 and got.max() < dm.num_ids[c]
+
+
+def test_pair_consistent_augmentation_shares_the_warp(synth_root):
+    ds = _dm(synth_root, "data.sampler={name: fixed, gap: 0}", "data.augment.hsv=null").datasets[
+        "train"
+    ]
+    item = ds[7]  # frame paired with itself: identical images when the draw is shared
+    assert torch.equal(item["prev"]["image"], item["cur"]["image"])
+    ds = _dm(
+        synth_root, "data.sampler={name: fixed, gap: 0}", "data.augment.pair_consistent=false"
+    ).datasets["train"]
+    item = ds[7]
+    assert not torch.equal(item["prev"]["image"], item["cur"]["image"])
+
+
+def test_validation_is_letterbox_only_and_deterministic(synth_root):
+    dm = _dm(synth_root)
+    val = dm._dataset("train", train=False)
+    a, b = val[3], val[3]
+    assert (
+        torch.equal(a["cur"]["image"], b["cur"]["image"]) and a["meta"]["prev_frame"] == 3
+    )  # fixed gap 1
+
+
+def test_single_frame_sequence(synth_root):
+    cfg = load_recipe(
+        "synthetic",
+        [
+            f"data.train={synth_root}/one",
+            "data.val=null",
+            "data.synth=null",
+            "data.input_size=[96,160]",
+        ],
+    )
+    dm = PairDataModule.from_recipe(cfg)
+    dm.setup("fit")
+    item = dm.datasets["train"][0]
+    assert item["meta"]["frame"] == item["meta"]["prev_frame"] == 1
+
+
+def test_prepare_data_writes_the_synthetic_set(tmp_path):
+    cfg = load_recipe(
+        "synthetic",
+        [
+            f"data.train={tmp_path}/syn/train",
+            f"data.val={tmp_path}/syn/val",
+            "data.synth={sequences: 2, frames: 4, size: [320, 192], seed: 1}",
+        ],
+    )
+    dm = PairDataModule.from_recipe(cfg)
+    dm.prepare_data()
+    assert len(load_sequences(tmp_path / "syn" / "train")) == 2
+    assert len(load_sequences(tmp_path / "syn" / "val")) == 1
+    before = (tmp_path / "syn" / "train" / "annotations" / "synth_0000.txt").read_bytes()
+    dm.prepare_data()  # cached: not rewritten
+    assert (tmp_path / "syn" / "train" / "annotations" / "synth_0000.txt").read_bytes() == before
