@@ -39,3 +39,17 @@ def new_run_dir(root: str | os.PathLike, verb: str, name: str, *, exist_ok: bool
         except FileExistsError:
             continue
     raise StcmotError(f"no free run folder name under {parent} for {name!r}")  # pragma: no cover
+
+
+def start_run(cfg, verb: str, name: str | None = None) -> Path:
+    """Create the run folder of a recipe and write the resolved recipe into it as ``config.yaml``.
+
+    The folder is ``<cfg.run.root>/<verb>/<name or cfg.run.name or cfg.name>`` with a fresh
+    suffix unless ``cfg.run.exist_ok``.
+    """
+    from stcmot.config import save_recipe
+
+    run_name = name or cfg.run.name or cfg.name
+    path = new_run_dir(cfg.run.root, verb, run_name, exist_ok=bool(cfg.run.exist_ok))
+    save_recipe(cfg, path / "config.yaml")
+    return path

@@ -18,3 +18,16 @@ def test_fresh_suffix(tmp_path):
 def test_bad_name(tmp_path):
     with pytest.raises(StcmotError, match="run name"):
         new_run_dir(tmp_path, "fit", "../escape")
+
+
+def test_start_run_writes_the_resolved_recipe(tmp_path):
+    from stcmot.config import load_recipe
+    from stcmot.runs import start_run
+
+    cfg = load_recipe("visdrone-tebm", [f"run.root={tmp_path}", "trainer.max_epochs=2"])
+    first = start_run(cfg, "fit")
+    second = start_run(cfg, "fit")
+    assert (first.name, second.name) == ("visdrone-tebm", "visdrone-tebm-2")
+    again = load_recipe(first / "config.yaml")
+    assert again == cfg and again.model.heads.tdrm is None
+    assert start_run(cfg, "fit", name="mine").name == "mine"
