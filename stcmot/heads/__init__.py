@@ -2,6 +2,10 @@
 
 from stcmot._registry import Registry
 
-HEADS = Registry("heads", contract="head(in_channels, **kwargs) -> nn.Module returning named maps")
+HEADS = Registry(
+    "heads",
+    contract="head(in_channels, **kwargs) -> nn.Module returning named maps",
+    builtins=("stcmot.heads.centernet", "stcmot.heads.tebm", "stcmot.heads.tdrm"),
+)
 
 __all__ = ["HEADS"]

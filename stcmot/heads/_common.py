@@ -1,0 +1,167 @@
+"""Small blocks shared by the heads: the conv head branch, a channel LayerNorm, peak NMS, the
+top-K pick-up of previous-frame embeddings and the pick-vs-map correlation."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+
+from stcmot.errors import StcmotError
+
+__all__ = [
+    "VARIANTS",
+    "HM_BIAS",
+    "check_variant",
+    "head_branch",
+    "LayerNorm2d",
+    "peak_nms",
+    "Picks",
+    "pick_up",
+    "correlate",
+]
+
+VARIANTS = ("official", "paper")
+
+# -log((1 - 0.1) / 0.1): the CenterNet prior of a 0.1 object probability per heatmap cell.
+HM_BIAS = -2.19
+
+
+def check_variant(module: str, variant: str) -> str:
+    """Return ``variant`` if it is ``"official"`` or ``"paper"``; raise StcmotError otherwise."""
+    if variant not in VARIANTS:
+        valid = ", ".join(repr(v) for v in VARIANTS)
+        raise StcmotError(f"unknown {module} variant {variant!r} (valid: {valid})", field="variant")
+    return variant
+
+
+def head_branch(
+    in_channels: int, head_conv: int, out_channels: int, final_bias: float = 0.0
+) -> nn.Sequential:
+    """The FairMOT/CenterNet head: 3x3 conv (bias), ReLU, 1x1 conv (bias).
+
+    Weights keep PyTorch's default init; the first bias is 0 and the last is ``final_bias``
+    (``-2.19`` for heatmaps, 0 otherwise). Indices 0 and 2 hold the parameters, as in the
+    official state dict (``hm.0.weight``, ``hm.2.bias``).
+    """
+    if head_conv <= 0:
+        raise StcmotError(f"head_conv must be a positive channel count, got {head_conv}")
+    branch = nn.Sequential(
+        nn.Conv2d(in_channels, head_conv, kernel_size=3, padding=1, bias=True),
+        nn.ReLU(inplace=True),
+        nn.Conv2d(head_conv, out_channels, kernel_size=1, bias=True),
+    )
+    nn.init.zeros_(branch[0].bias)
+    nn.init.constant_(branch[2].bias, final_bias)
+    return branch
+
+
+class LayerNorm2d(nn.LayerNorm):
+    """LayerNorm over the channel dimension of a (B, C, H, W) map, at every position.
+
+    Parameters are those of ``nn.LayerNorm(channels)`` (``weight``, ``bias``, shape (C,)).
+
+    Shapes: (B, C, H, W) -> (B, C, H, W).
+    """
+
+    def __init__(self, channels: int, eps: float = 1e-5) -> None:
+        super().__init__(channels, eps=eps)
+
+    def forward(self, x: Tensor) -> Tensor:
+        x = super().forward(x.permute(0, 2, 3, 1))  # (B, H, W, C)
+        return x.permute(0, 3, 1, 2)  # (B, C, H, W)
+
+
+def peak_nms(heat: Tensor, kernel: int = 3) -> Tensor:
+    """Keep a value only where it is the maximum of its ``kernel`` x ``kernel`` window, else 0.
+
+    Shapes: (B, C, H, W) -> (B, C, H, W). Used on sigmoid probabilities, where 0 is below every
+    kept value.
+    """
+    pooled = F.max_pool2d(heat, kernel, stride=1, padding=(kernel - 1) // 2)
+    return heat * (pooled == heat)
+
+
+class Picks(NamedTuple):
+    """The K previous-frame embeddings picked at the heatmap peaks.
+
+    Attributes:
+        embeddings: (B, D, K) the ID_{t-1} columns at the picks, highest score first.
+        index: (B, K) int64 flat spatial index y * W + x of each pick.
+        classes: (B, K) int64 class channel whose peak was picked.
+        scores: (B, K) sigmoid score after NMS, descending.
+    """
+
+    embeddings: Tensor
+    index: Tensor
+    classes: Tensor
+    scores: Tensor
+
+
+def pick_up(prev_hm: Tensor, prev_id: Tensor, k: int) -> Picks:
+    """Pick-up of Algorithm 1: the K highest NMS peaks of HM_{t-1} over C*H*W and their embeddings.
+
+    The authors take the top K per class and then the top K of those C*K candidates; a flat
+    top-K over C*H*W selects the same set in the same (descending) order, in one call. There is
+    no score threshold: with few objects most picks are background. A pixel that peaks in
+    several class channels is picked once per channel.
+
+    Args:
+        prev_hm: (B, C, H, W) heatmap logits of frame t-1.
+        prev_id: (B, D, H, W) ReID map of frame t-1.
+        k: number of picks K; needs K <= C*H*W.
+
+    Returns:
+        :class:`Picks`. Nothing is detached here (TDRM detaches its inputs first).
+    """
+    b, c, h, w = prev_hm.shape
+    if prev_id.shape[0] != b or prev_id.shape[-2:] != (h, w):
+        raise StcmotError(
+            f"prev_hm {tuple(prev_hm.shape)} and prev_id {tuple(prev_id.shape)} need the same "
+            "batch and map size"
+        )
+    if k > c * h * w:
+        raise StcmotError(f"cannot pick top_k={k} peaks from a {c}x{h}x{w} heatmap")
+    heat = peak_nms(prev_hm.sigmoid())  # (B, C, H, W)
+    scores, flat = heat.reshape(b, c * h * w).topk(k, dim=1)  # (B, K), (B, K) over C*H*W
+    index = flat % (h * w)  # (B, K) spatial index
+    classes = flat // (h * w)  # (B, K)
+    d = prev_id.shape[1]
+    columns = prev_id.reshape(b, d, h * w)  # (B, D, H*W)
+    embeddings = columns.gather(2, index.unsqueeze(1).expand(b, d, k))  # (B, D, K)
+    return Picks(embeddings, index, classes, scores)
+
+
+def correlate(id_k: Tensor, cur_id: Tensor, transpose: bool) -> Tensor:
+    """Correlation M of the K picked embeddings with every position of the current ReID map.
+
+    Args:
+        id_k: (B, D, K) picked embeddings (the layout :func:`pick_up` returns).
+        cur_id: (B, D, H, W) current ReID map (ID-hat_t).
+        transpose: True for the paper's M = ID_K^T ID-hat_t (each pick's D-vector dotted with
+            the D-vector at each pixel). False reproduces the official code, which re-views the
+            (B, D, K) tensor as (B, K, D) without transposing, so channel i of the output is
+            sum_j (channel i of pick j) * (channel j of ID-hat_t): pick index against channel
+            index. That is only shape-valid for K == D, which is required here.
+
+    Returns:
+        (B, K, H, W) raw dot products (no normalisation, as in the official code). One bmm on
+        views of the inputs; no copies.
+    """
+    b, d, k = id_k.shape
+    _, d_cur, h, w = cur_id.shape
+    if d_cur != d:
+        raise StcmotError(f"picked embeddings have {d} channels but cur_id has {d_cur}")
+    if transpose:
+        left = id_k.transpose(1, 2)  # (B, K, D), a strided view
+    else:
+        if k != d:
+            raise StcmotError(
+                f"the official correlation re-views ID_K (B, D={d}, K={k}) as (B, K, D) without "
+                "a transpose, which needs K == D; use top_k == dim or variant 'paper'"
+            )
+        left = id_k.reshape(b, k, d)  # (B, K, D), a view of the (B, D, K) memory: official bug
+    right = cur_id.reshape(b, d, h * w)  # (B, D, H*W)
+    return torch.bmm(left, right).reshape(b, k, h, w)  # (B, K, H*W) -> (B, K, H, W)

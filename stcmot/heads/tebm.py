@@ -1,0 +1,141 @@
+"""TEBM, the temporal embedding boosting module (paper Sec. II-B, Eq. (1)-(3))."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import Tensor, nn
+from torch.nn import functional as F
+
+from stcmot.errors import StcmotError
+from stcmot.heads import HEADS
+from stcmot.heads._common import LayerNorm2d, check_variant
+
+__all__ = ["TEBM"]
+
+
+@HEADS.register("tebm")
+class TEBM(nn.Module):
+    """Boost the current ReID map with a channel descriptor computed from both frames.
+
+    Both variants compute ID-hat_t = psi(ID_t * W_s + ID_t) (Eq. (3)) with a (B, D, 1, 1)
+    channel descriptor W_s; they differ in how W_s is made (see ``docs/variants.md``):
+
+    - ``"official"`` (the authors' ``TEBM``): query = GAP of the **current** ID_t; memory =
+      ID_{t-1} after a 3x3 stride-1 max-pool; raw dot products query . memory over HW; the
+      aggregation is the similarity-weighted sum of the memory; ``W`` = 1x1 conv (bias) +
+      BatchNorm2d with gamma = beta = 0 at init (so W_s = 0 and the module starts as psi(ID_t));
+      psi = 1x1 conv, InstanceNorm2d, LeakyReLU(0.3), 1x1 conv. Conv weights are
+      normal(0, sqrt(2 / (k*k*C_out))), conv biases PyTorch's default.
+    - ``"paper"`` (Eq. (1)-(3)): query = GAP of the **previous** ID_{t-1}; W_c = cosine
+      similarity of the query with ID_t at every position (Eq. (1)); aggregation ID_t^R . W_c;
+      ``W`` = 1x1 conv + LayerNorm over the D channels (Eq. (2)); psi = 1x1 conv, BatchNorm2d,
+      ReLU, 1x1 conv (the paper gives no kernel sizes: the official 1x1). What the paper leaves
+      open takes the official choice: conv init, and the descriptor's norm starting at
+      gamma = beta = 0, so this variant also starts as psi(ID_t).
+
+    Submodule names follow the official state dict (``reid_cnn.`` prefix there): ``W.{0,1}``
+    (descriptor) and ``c_attention.{0,1,3}`` (psi; in ``paper`` ``c_attention.1`` is a
+    BatchNorm with parameters). :attr:`psi` and :attr:`descriptor` are readable aliases.
+
+    Gradients: nothing is detached here. The official network detaches ``prev_id`` before the
+    call (so TEBM does not train the previous-frame branch); the caller does that.
+
+    Batch size: the official descriptor BatchNorm sees one value per channel per sample, so in
+    training it needs at least 2 samples per device (the authors' code fails there too); this
+    module raises :class:`StcmotError` for batch 1 in train mode. Eval mode, and the ``paper``
+    variant, accept batch 1. Its statistics are per-device batch statistics (no SyncBN in the
+    official code).
+
+    Args:
+        dim: ReID channels D (128 official).
+        variant: ``"official"`` or ``"paper"``.
+
+    Shapes:
+        prev_id: (B, D, H, W) ID_{t-1}; cur_id: (B, D, H, W) ID_t -> (B, D, H, W) ID-hat_t.
+
+    Raises:
+        StcmotError: unknown variant; mismatched inputs; official variant, train mode, B == 1.
+    """
+
+    def __init__(self, dim: int = 128, variant: str = "official") -> None:
+        super().__init__()
+        self.dim = dim
+        self.variant = check_variant("TEBM", variant)
+        if variant == "official":
+            self.W = nn.Sequential(nn.Conv2d(dim, dim, 1), nn.BatchNorm2d(dim))
+            self.c_attention = nn.Sequential(
+                nn.Conv2d(dim, dim, 1),
+                nn.InstanceNorm2d(dim),  # default: no affine, no running stats (official)
+                nn.LeakyReLU(0.3),
+                nn.Conv2d(dim, dim, 1),
+            )
+        else:
+            self.W = nn.Sequential(nn.Conv2d(dim, dim, 1), LayerNorm2d(dim))  # Eq. (2)
+            self.c_attention = nn.Sequential(  # Eq. (3): Conv2d-BatchNorm-ReLU-Conv2d
+                nn.Conv2d(dim, dim, 1),
+                nn.BatchNorm2d(dim),
+                nn.ReLU(inplace=True),
+                nn.Conv2d(dim, dim, 1),
+            )
+        self._init_weights()
+
+    def _init_weights(self) -> None:
+        # official: normal(0, sqrt(2 / n)), n = k*k*C_out, on every conv; BN 1 / 0.
+        for m in self.modules():
+            if isinstance(m, nn.Conv2d):
+                n = m.kernel_size[0] * m.kernel_size[1] * m.out_channels
+                nn.init.normal_(m.weight, 0.0, math.sqrt(2.0 / n))
+            elif isinstance(m, nn.BatchNorm2d):
+                nn.init.ones_(m.weight)
+                nn.init.zeros_(m.bias)
+        # official: the descriptor's norm starts at 0, so W_s = 0 and ID_t passes unchanged.
+        nn.init.zeros_(self.W[1].weight)
+        nn.init.zeros_(self.W[1].bias)
+
+    @property
+    def psi(self) -> nn.Sequential:
+        """The output block psi of Eq. (3) (``c_attention`` in the official names)."""
+        return self.c_attention
+
+    @property
+    def descriptor(self) -> nn.Sequential:
+        """The conv + norm making W_s in Eq. (2) (``W`` in the official names)."""
+        return self.W
+
+    def _aggregate_official(self, prev_id: Tensor, cur_id: Tensor) -> Tensor:
+        b, d, h, w = cur_id.shape
+        query = cur_id.mean(dim=(2, 3)).reshape(b, 1, d)  # (B, 1, D) GAP of the *current* map
+        memory = F.max_pool2d(prev_id, 3, stride=1, padding=1).reshape(b, d, h * w)  # (B, D, HW)
+        similarity = torch.bmm(query, memory)  # (B, 1, HW) official: dot product, not cosine
+        aggregated = torch.bmm(memory, similarity.transpose(1, 2))  # (B, D, 1) sum over HW
+        return aggregated.reshape(b, d, 1, 1)  # (B, D, 1, 1)
+
+    def _aggregate_paper(self, prev_id: Tensor, cur_id: Tensor) -> Tensor:
+        b, d, h, w = cur_id.shape
+        query = F.normalize(prev_id.mean(dim=(2, 3)), dim=1).reshape(b, 1, d)  # (B, 1, D) Q
+        key = cur_id.reshape(b, d, h * w)  # (B, D, HW) ID_t^R
+        key_norm = key.norm(dim=1, keepdim=True).clamp_min(1e-12)  # (B, 1, HW)
+        w_c = torch.bmm(query, key) / key_norm  # (B, 1, HW) Eq. (1), cosine similarity
+        aggregated = torch.bmm(key, w_c.transpose(1, 2))  # (B, D, 1) ID_t^R . W_c, Eq. (2)
+        return aggregated.reshape(b, d, 1, 1)  # (B, D, 1, 1)
+
+    def forward(self, prev_id: Tensor, cur_id: Tensor) -> Tensor:
+        if prev_id.shape != cur_id.shape or cur_id.ndim != 4 or cur_id.shape[1] != self.dim:
+            raise StcmotError(
+                f"TEBM(dim={self.dim}) needs prev_id and cur_id of one shape (B, {self.dim}, H, W); "
+                f"got {tuple(prev_id.shape)} and {tuple(cur_id.shape)}"
+            )
+        if self.variant == "official":
+            if self.training and cur_id.shape[0] < 2:
+                raise StcmotError(
+                    "TEBM official variant needs batch >= 2 per device in training (its "
+                    "descriptor BatchNorm normalises one value per sample over the batch); use "
+                    "a larger per-device batch, eval mode, or variant 'paper'"
+                )
+            aggregated = self._aggregate_official(prev_id, cur_id)
+        else:
+            aggregated = self._aggregate_paper(prev_id, cur_id)
+        w_s = self.W(aggregated)  # (B, D, 1, 1) channel descriptor, no gate (as both sources)
+        return self.c_attention(cur_id * w_s + cur_id)  # Eq. (3)

@@ -1,0 +1,69 @@
+"""CenterNet detection head and ReID head: shapes, official init and state-dict names."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from stcmot import HEADS, StcmotError
+from stcmot.heads.centernet import CenterNetHead, ReIDHead
+
+B, F_CH, H, W = 2, 64, 16, 24
+
+
+@pytest.fixture(scope="module")
+def fm() -> torch.Tensor:
+    return torch.randn(B, F_CH, H, W, generator=torch.Generator().manual_seed(0))
+
+
+def test_registry_finds_builtin_heads() -> None:
+    assert HEADS.get("centernet") is CenterNetHead
+    assert HEADS.get("reid") is ReIDHead
+    assert {"centernet", "reid", "tebm", "tdrm"} <= set(HEADS.list())
+
+
+def test_centernet_shapes_and_heatmap(fm: torch.Tensor) -> None:
+    head = CenterNetHead(in_channels=F_CH, num_classes=3, head_conv=32)
+    out = head(fm)
+    assert set(out) == {"hm", "wh", "reg"}
+    assert out["hm"].shape == (B, 3, H, W)
+    assert out["wh"].shape == (B, 2, H, W)
+    assert out["reg"].shape == (B, 2, H, W)
+    torch.testing.assert_close(head.heatmap(fm), out["hm"], rtol=0, atol=0)
+
+
+def test_centernet_init_values() -> None:
+    head = CenterNetHead(num_classes=10)
+    assert torch.all(head.hm[2].bias == torch.tensor(-2.19))
+    for name in ("hm.0.bias", "wh.0.bias", "wh.2.bias", "reg.0.bias", "reg.2.bias"):
+        assert torch.count_nonzero(head.get_parameter(name)) == 0, name
+    # weights keep PyTorch's default (kaiming-uniform with a = sqrt(5)): bound 1/sqrt(fan_in)
+    bound = 1 / (64 * 9) ** 0.5
+    assert head.hm[0].weight.abs().max() <= bound
+    assert head.hm[0].weight.std() > 0.5 * bound / 3**0.5
+    assert CenterNetHead(hm_bias=-4.6).hm[2].bias.item() == pytest.approx(-4.6)
+
+
+def test_centernet_state_dict_names_are_official() -> None:
+    keys = set(CenterNetHead().state_dict())
+    assert keys == {
+        f"{h}.{i}.{p}" for h in ("hm", "wh", "reg") for i in (0, 2) for p in ("weight", "bias")
+    }
+    sd = CenterNetHead(num_classes=10, head_conv=256).state_dict()
+    assert sd["hm.0.weight"].shape == (256, 64, 3, 3)
+    assert sd["hm.2.weight"].shape == (10, 256, 1, 1)
+
+
+def test_reid_head(fm: torch.Tensor) -> None:
+    head = ReIDHead(in_channels=F_CH, dim=128, head_conv=32)
+    assert head(fm).shape == (B, 128, H, W)
+    assert set(ReIDHead().state_dict()) == {"id.0.weight", "id.0.bias", "id.2.weight", "id.2.bias"}
+    assert torch.count_nonzero(head.id[0].bias) == 0
+    assert torch.count_nonzero(head.id[2].bias) == 0
+
+
+def test_build_from_spec_and_bad_head_conv() -> None:
+    head = HEADS.build({"name": "centernet", "num_classes": 2}, in_channels=32)
+    assert head.hm[0].in_channels == 32 and head.hm[2].out_channels == 2
+    with pytest.raises(StcmotError, match="head_conv"):
+        CenterNetHead(head_conv=0)

@@ -1,0 +1,205 @@
+"""TEBM: shapes, official names and init, equivalence with straight-line references of the
+authors' operations (official-code.md §1.4) and of the paper's Eq. (1)-(3), gradients, batch 1."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from torch.nn import functional as F
+
+from stcmot import HEADS, StcmotError
+from stcmot.heads.tebm import TEBM
+
+B, D, H, W = 2, 128, 16, 24
+TOL = {"rtol": 1e-5, "atol": 1e-5}
+
+
+def _maps(seed: int = 0, b: int = B, scale: float = 0.1) -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    prev = torch.randn(b, D, H, W, generator=g) * scale
+    cur = torch.randn(b, D, H, W, generator=g) * scale
+    return prev, cur
+
+
+def _randomise_descriptor_norm(tebm: TEBM, seed: int = 1) -> None:
+    """Give the zero-initialised W norm random affine parameters so W_s is not trivially 0."""
+    g = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        tebm.W[1].weight.copy_(torch.randn(D, generator=g))
+        tebm.W[1].bias.copy_(torch.randn(D, generator=g))
+
+
+def reference_official(tebm: TEBM, prev: torch.Tensor, cur: torch.Tensor) -> torch.Tensor:
+    """The authors' TEBM step by step (official-code.md §1.4), functional calls on tebm's weights.
+
+    The BatchNorm statistics are passed as copies so that the module's own are not touched.
+    """
+    p = dict(tebm.named_parameters())
+    bn = tebm.W[1]
+    b, d, h, w = cur.shape
+    # 1. query: GAP of the current map, B x 1 x 128
+    query = F.adaptive_avg_pool2d(cur, 1).view(b, d, 1).permute(0, 2, 1)
+    # 2. memory: previous map after 3x3 stride-1 max-pool, B x 128 x HW
+    memory = F.max_pool2d(prev, kernel_size=3, stride=1, padding=1).view(b, d, h * w)
+    # 3. plain dot product, B x 1 x HW
+    f = torch.matmul(query, memory)
+    # 4. aggregation f x memory^T, B x 1 x 128 -> B x 128 x 1 x 1
+    y = torch.matmul(f, memory.permute(0, 2, 1)).permute(0, 2, 1).unsqueeze(-1)
+    # 5. W: 1x1 conv + BatchNorm2d
+    y = F.conv2d(y, p["W.0.weight"], p["W.0.bias"])
+    y = F.batch_norm(
+        y,
+        bn.running_mean.clone(),
+        bn.running_var.clone(),
+        p["W.1.weight"],
+        p["W.1.bias"],
+        training=tebm.training,
+        momentum=0.1,
+        eps=1e-5,
+    )
+    # 6. re-weighting with residual
+    x = cur * y + cur
+    # 7. psi: 1x1 conv, InstanceNorm2d (no affine), LeakyReLU(0.3), 1x1 conv
+    x = F.conv2d(x, p["c_attention.0.weight"], p["c_attention.0.bias"])
+    x = F.instance_norm(x)
+    x = F.leaky_relu(x, 0.3)
+    return F.conv2d(x, p["c_attention.3.weight"], p["c_attention.3.bias"])
+
+
+def reference_paper(tebm: TEBM, prev: torch.Tensor, cur: torch.Tensor) -> torch.Tensor:
+    """Eq. (1)-(3) written out per position, on tebm's weights (psi BatchNorm in train mode)."""
+    p = dict(tebm.named_parameters())
+    b, d, h, w = cur.shape
+    query = prev.mean(dim=(2, 3))  # ID_{t-1}^Q, (B, D)
+    key = cur.reshape(b, d, h * w)  # ID_t^R, (B, D, HW)
+    w_c = F.cosine_similarity(query[:, :, None].expand_as(key), key, dim=1)  # Eq. (1), (B, HW)
+    agg = torch.stack([key[n] @ w_c[n] for n in range(b)])  # (B, D)
+    y = F.conv2d(agg[:, :, None, None], p["W.0.weight"], p["W.0.bias"]).flatten(1)
+    w_s = F.layer_norm(y, (d,), p["W.1.weight"], p["W.1.bias"])  # Eq. (2)
+    x = cur * w_s[:, :, None, None] + cur  # Eq. (3)
+    x = F.conv2d(x, p["c_attention.0.weight"], p["c_attention.0.bias"])
+    x = F.batch_norm(
+        x, None, None, p["c_attention.1.weight"], p["c_attention.1.bias"], training=True
+    )
+    x = F.relu(x)
+    return F.conv2d(x, p["c_attention.3.weight"], p["c_attention.3.bias"])
+
+
+@pytest.mark.parametrize("variant", ["official", "paper"])
+def test_shapes(variant: str) -> None:
+    prev, cur = _maps()
+    tebm = HEADS.build({"name": "tebm", "variant": variant})
+    assert tebm(prev, cur).shape == (B, D, H, W)
+    assert TEBM(dim=32, variant=variant)(prev[:, :32], cur[:, :32]).shape == (B, 32, H, W)
+
+
+def test_official_state_dict_names() -> None:
+    keys = set(TEBM().state_dict())
+    expected = {f"W.0.{p}" for p in ("weight", "bias")}
+    expected |= {f"W.1.{p}" for p in ("weight", "bias", "running_mean", "running_var")}
+    expected |= {"W.1.num_batches_tracked"}
+    expected |= {f"c_attention.{i}.{p}" for i in (0, 3) for p in ("weight", "bias")}
+    assert keys == expected
+
+
+def test_official_init() -> None:
+    torch.manual_seed(0)
+    tebm = TEBM()
+    assert torch.count_nonzero(tebm.W[1].weight) == 0
+    assert torch.count_nonzero(tebm.W[1].bias) == 0
+    for conv in (tebm.W[0], tebm.c_attention[0], tebm.c_attention[3]):
+        # normal(0, sqrt(2 / (1 * 1 * 128))) = 0.125
+        assert conv.weight.std().item() == pytest.approx(0.125, rel=0.05)
+        assert abs(conv.weight.mean().item()) < 0.01
+    assert isinstance(tebm.c_attention[1], torch.nn.InstanceNorm2d)
+    assert not tebm.c_attention[1].affine
+    assert tebm.c_attention[2].negative_slope == pytest.approx(0.3)
+    assert tebm.psi is tebm.c_attention and tebm.descriptor is tebm.W
+
+
+@pytest.mark.parametrize("train", [True, False])
+def test_official_matches_authors_operations(train: bool) -> None:
+    torch.manual_seed(0)
+    tebm = TEBM(variant="official")
+    _randomise_descriptor_norm(tebm)
+    with torch.no_grad():  # non-trivial running statistics for eval mode
+        tebm.W[1].running_mean.uniform_(-1, 1)
+        tebm.W[1].running_var.uniform_(0.5, 2.0)
+    tebm.train(train)
+    prev, cur = _maps(seed=3)
+    with torch.no_grad():
+        expected = reference_official(tebm, prev, cur)
+        got = tebm(prev, cur)
+    torch.testing.assert_close(got, expected, **TOL)
+    assert not torch.allclose(got, tebm.c_attention(cur), atol=1e-3)  # W_s is really in play
+
+
+def test_paper_matches_equations() -> None:
+    torch.manual_seed(0)
+    tebm = TEBM(variant="paper").train()
+    _randomise_descriptor_norm(tebm)
+    prev, cur = _maps(seed=4)
+    with torch.no_grad():
+        torch.testing.assert_close(tebm(prev, cur), reference_paper(tebm, prev, cur), **TOL)
+
+
+def test_variants_differ() -> None:
+    prev, cur = _maps(seed=5)
+    torch.manual_seed(0)
+    official = TEBM(variant="official")
+    torch.manual_seed(0)
+    paper = TEBM(variant="paper")
+    for m in (official, paper):
+        _randomise_descriptor_norm(m)
+    assert not torch.allclose(official(prev, cur), paper(prev, cur), atol=1e-3)
+
+
+@pytest.mark.parametrize("variant", ["official", "paper"])
+def test_identity_reweighting_at_init(variant: str) -> None:
+    """Zero-initialised descriptor norm: W_s = 0, so the output is exactly psi(ID_t)."""
+    prev, cur = _maps(seed=6, scale=1.0)
+    tebm = TEBM(variant=variant).train()
+    with torch.no_grad():
+        out = tebm(prev, cur)
+        assert torch.equal(out, tebm.c_attention(cur))
+
+
+def test_gradients_reach_parameters_and_inputs() -> None:
+    tebm = TEBM().train()
+    _randomise_descriptor_norm(tebm)
+    prev, cur = _maps(seed=7)
+    prev.requires_grad_(True)
+    cur.requires_grad_(True)
+    tebm(prev, cur).square().mean().backward()
+    for name, p in tebm.named_parameters():
+        assert p.grad is not None and torch.count_nonzero(p.grad) > 0, name
+    # nothing is detached inside: the caller detaches prev_id (official)
+    assert prev.grad is not None and torch.count_nonzero(prev.grad) > 0
+    assert cur.grad is not None
+
+
+def test_gradients_at_init_train_the_descriptor_norm() -> None:
+    tebm = TEBM().train()
+    prev, cur = _maps(seed=8)
+    tebm(prev, cur).square().mean().backward()
+    assert torch.count_nonzero(tebm.W[1].weight.grad) > 0
+    assert torch.count_nonzero(tebm.c_attention[0].weight.grad) > 0
+    # gamma = 0 blocks the gradient to the descriptor conv at the very first step (official)
+    assert torch.count_nonzero(tebm.W[0].weight.grad) == 0
+
+
+def test_official_batch_one_in_training_is_a_clear_error() -> None:
+    prev, cur = _maps(b=1)
+    tebm = TEBM(variant="official").train()
+    with pytest.raises(StcmotError, match="batch >= 2 per device in training"):
+        tebm(prev, cur)
+    assert tebm.eval()(prev, cur).shape == (1, D, H, W)
+    assert TEBM(variant="paper").train()(prev, cur).shape == (1, D, H, W)
+
+
+def test_bad_variant_and_shapes() -> None:
+    with pytest.raises(StcmotError, match="'official', 'paper'"):
+        TEBM(variant="fancy")
+    prev, cur = _maps()
+    with pytest.raises(StcmotError, match="one shape"):
+        TEBM()(prev[:, :, :8], cur)
