@@ -188,11 +188,18 @@ class Registry:
                     field=key,
                 )
 
-    def build(self, spec: Any, **extra: Any) -> Any:
+    def build(self, spec: Any, *, offer: Mapping[str, Any] | None = None, **extra: Any) -> Any:
         """Build from a name, a ``{name: ..., **kwargs}`` mapping, or pass a built object through.
 
-        ``extra`` kwargs (for example ``in_channels`` from the network) are added to the spec's
-        own; the spec wins on conflicts. An OmegaConf node is converted to a plain container.
+        Args:
+            spec: the plugin spec, or an already-built object (returned unchanged).
+            offer: keyword arguments passed only if the builder accepts them (the network
+                offers ``in_channels``, ``num_classes``, ``dim`` to every head; a researcher's
+                head takes what it needs).
+            **extra: keyword arguments always passed (an error if not accepted).
+
+        The spec's own kwargs win over ``offer`` and ``extra``. An OmegaConf node is converted
+        to a plain container.
         """
         if _is_omegaconf(spec):
             from omegaconf import OmegaConf
@@ -200,13 +207,34 @@ class Registry:
             spec = OmegaConf.to_container(spec, resolve=True)
         if not isinstance(spec, (str, Mapping)):
             return spec  # an already-built object
-        self.check(spec, **{k: v for k, v in extra.items() if v is not None})
         name, kwargs = self.split_spec(spec)
-        merged = {**{k: v for k, v in extra.items() if v is not None}, **kwargs}
-        return self.get(name)(**merged)
+        fn = self.get(name)
+        given = {k: v for k, v in extra.items() if v is not None}
+        if offer:
+            accepted = _accepted(fn)
+            given.update(
+                {
+                    k: v
+                    for k, v in offer.items()
+                    if v is not None and (accepted is None or k in accepted)
+                }
+            )
+        self.check(spec, **given)
+        return fn(**{**given, **kwargs})
 
     def __repr__(self) -> str:
         return f"Registry({self.kind!r}, {len(self._entries)} entries)"
+
+
+def _accepted(fn: Any) -> set[str] | None:
+    """Keyword names a builder accepts; None when it takes ``**kwargs`` or has no signature."""
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return None
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return None
+    return {k for k, p in params.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL}
 
 
 def _is_omegaconf(obj: Any) -> bool:

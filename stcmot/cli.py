@@ -49,9 +49,13 @@ def build_parser() -> argparse.ArgumentParser:
         ("test", "run the test loop of a recipe on a checkpoint"),
     ):
         p = sub.add_parser(verb, help=text, description=text)
-        _add_recipe(p)
+        _add_recipe(p, required=verb != "fit")
         _add_common(p)
-        p.add_argument("--ckpt", help="checkpoint to start from (validate/test: to evaluate)")
+        p.add_argument(
+            "--ckpt",
+            required=verb != "fit",
+            help="fit: stcmot checkpoint whose weights start the training; validate/test: the checkpoint to evaluate",
+        )
         p.add_argument("--name", help="run name (default: the recipe's name)")
         if verb == "fit":
             p.add_argument(
@@ -116,12 +120,36 @@ def _not_available(verb: str, issue: str) -> int:
 
 
 def cmd_fit(args) -> int:
-    from stcmot.config import load_recipe
+    from stcmot import train
+    from stcmot.config import TRAINING_PLUGINS, load_recipe
 
-    load_recipe(args.recipe, args.overrides)  # typos fail here, before any work
-    return _not_available(
-        args.verb, "the STCMOT network and its training are being built (issue 3)"
-    )
+    if args.verb == "fit":
+        if not args.recipe and not args.resume:
+            raise StcmotError(
+                "stcmot fit: give --recipe (a new run) or --resume RUN (continue one)"
+            )
+        if args.resume and args.recipe:
+            raise StcmotError(
+                "stcmot fit: --resume continues a run with its own recipe; drop --recipe"
+            )
+        # typos fail here, before any work
+        cfg = (
+            load_recipe(args.recipe, args.overrides, plugins=TRAINING_PLUGINS)
+            if args.recipe
+            else None
+        )
+        run_dir = train.fit(
+            cfg,
+            resume=args.resume,
+            name=args.name,
+            init=args.ckpt,
+            overrides=args.overrides if args.resume else (),
+        )
+    else:
+        cfg = load_recipe(args.recipe, args.overrides, plugins=TRAINING_PLUGINS)
+        run_dir = train.evaluate(cfg, args.verb, args.ckpt, name=args.name)
+    print(f"run folder: {run_dir}")
+    return 0
 
 
 def cmd_track(args) -> int:

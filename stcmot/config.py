@@ -37,6 +37,8 @@ __all__ = [
 ]
 
 _CLI = "command line"
+# The plugin kinds a training run builds (the tracker is checked when tracking).
+TRAINING_PLUGINS = ("backbones", "necks", "heads", "samplers", "datasets")
 _UNIONS = (Union, types.UnionType)
 _KEY_RE = re.compile(r"^[A-Za-z_][\w-]*(\.[A-Za-z_0-9][\w-]*)*$")
 

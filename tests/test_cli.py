@@ -45,7 +45,9 @@ def test_bad_arguments_are_one_line(capsys):
     code, _, err = run(capsys, "frobnicate")
     assert code == 2 and err.count("\n") == 1
     code, _, err = run(capsys, "fit")
-    assert code == 2 and "--recipe" in err
+    assert code == 2 and "--recipe" in err and "--resume" in err
+    code, _, err = run(capsys, "validate", "--recipe", "visdrone")
+    assert code == 2 and "--ckpt" in err
 
 
 def test_debug_shows_the_traceback(capsys):
@@ -80,9 +82,6 @@ def test_list(capsys):
 @pytest.mark.parametrize(
     "argv",
     [
-        ["fit", "--recipe", "synthetic"],
-        ["validate", "--recipe", "visdrone"],
-        ["test", "--recipe", "visdrone"],
         ["track", "--source", "x"],
         ["eval", "--gt", "g", "--results", "r"],
         ["export", "--ckpt", "c", "--out", "o"],

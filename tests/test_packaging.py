@@ -12,9 +12,21 @@ from conftest import REPO
 def test_wheel_ships_recipes_and_works_installed(tmp_path):
     wheels = tmp_path / "wheels"
     subprocess.run(
-        [sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps", "--no-build-isolation",
-         "-w", str(wheels), str(REPO)],
-        check=True, capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--quiet",
+            "--no-deps",
+            "--no-build-isolation",
+            "-w",
+            str(wheels),
+            str(REPO),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     (wheel,) = wheels.glob("stcmot-*.whl")
     names = zipfile.ZipFile(wheel).namelist()
@@ -24,8 +36,20 @@ def test_wheel_ships_recipes_and_works_installed(tmp_path):
 
     site = tmp_path / "site"
     subprocess.run(
-        [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--target", str(site), str(wheel)],
-        check=True, capture_output=True, text=True,
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--target",
+            str(site),
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
     )
     work = tmp_path / "elsewhere"
     work.mkdir()
@@ -35,7 +59,10 @@ def test_wheel_ships_recipes_and_works_installed(tmp_path):
         "print(load_recipe('visdrone.yaml', check_trainer=False).name)"
     )
     out = subprocess.run(
-        [sys.executable, "-c", script], cwd=work, capture_output=True, text=True,
+        [sys.executable, "-c", script],
+        cwd=work,
+        capture_output=True,
+        text=True,
         env={"PYTHONPATH": str(site), "PATH": "/usr/bin:/bin"},
     )
     assert out.returncode == 0, out.stderr

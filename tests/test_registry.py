@@ -173,3 +173,14 @@ def test_entry_point_plugin_from_installed_distribution(tmp_path):
     assert "names ['adjacent', 'every_other', 'fixed', 'official']" in out.stdout
     assert "broken: samplers plugin 'broken' failed to load" in out.stdout
     assert "every_other  Pairs frame t with t - 2" in out.stdout
+
+
+def test_offered_kwargs_go_only_where_accepted(reg):
+    reg.register("narrow")(lambda dim=1: ("narrow", dim))
+    reg.register("wide")(lambda dim=1, num_classes=0: ("wide", dim, num_classes))
+    reg.register("any")(lambda **kw: sorted(kw))
+    offer = {"dim": 8, "num_classes": 3}
+    assert reg.build("narrow", offer=offer) == ("narrow", 8)
+    assert reg.build("wide", offer=offer) == ("wide", 8, 3)
+    assert reg.build({"name": "wide", "dim": 2}, offer=offer) == ("wide", 2, 3)
+    assert reg.build("any", offer=offer) == ["dim", "num_classes"]

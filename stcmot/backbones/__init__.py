@@ -5,6 +5,7 @@ from stcmot._registry import Registry
 BACKBONES = Registry(
     "backbones",
     contract="backbone(**kwargs) -> nn.Module mapping (B,3,H,W) to (B,C,H/4,W/4); .out_channels",
+    builtins=("stcmot.backbones.dla", "stcmot.backbones.timm_backbone"),
 )
 
 __all__ = ["BACKBONES"]

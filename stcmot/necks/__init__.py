@@ -2,6 +2,10 @@
 
 from stcmot._registry import Registry
 
-NECKS = Registry("necks", contract="neck(in_channels, strides, **kwargs) -> nn.Module to a stride-4 map")
+NECKS = Registry(
+    "necks",
+    contract="neck(in_channels, strides, **kwargs) -> nn.Module to a stride-4 map",
+    builtins=("stcmot.necks.upsample",),
+)
 
 __all__ = ["NECKS"]

@@ -2,6 +2,8 @@
 
 from stcmot._registry import Registry
 
-TRACKERS = Registry("trackers", contract="tracker(**params) with update(detections, frame=None) and reset()")
+TRACKERS = Registry(
+    "trackers", contract="tracker(**params) with update(detections, frame=None) and reset()"
+)
 
 __all__ = ["TRACKERS"]

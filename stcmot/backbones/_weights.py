@@ -1,0 +1,254 @@
+"""Local checkpoint files for backbones: read them, load what matches, report the rest.
+
+Nothing here touches the network: stcmot never downloads weights. A checkpoint is a file the
+user names (``model.backbone.weights: /path/to/file``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import pickle
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from stcmot.errors import StcmotError
+
+__all__ = ["LoadReport", "load_state_dict_report", "read_checkpoint", "load_weights_file"]
+
+log = logging.getLogger("stcmot.backbones")
+
+
+@dataclass(frozen=True)
+class LoadReport:
+    """What happened when a state dict was loaded into a module (all names are module names).
+
+    Attributes:
+        matched: keys loaded (present in both, same shape).
+        missing: module keys the state dict did not provide (``num_batches_tracked`` counters
+            are left out: they are not weights).
+        unexpected: state-dict keys the module does not have.
+        mismatched_shape: keys in both whose shapes differ (not loaded).
+        shapes: for each mismatched key, ``(checkpoint shape, module shape)``.
+    """
+
+    matched: list[str] = field(default_factory=list)
+    missing: list[str] = field(default_factory=list)
+    unexpected: list[str] = field(default_factory=list)
+    mismatched_shape: list[str] = field(default_factory=list)
+    shapes: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when every module key was loaded and nothing was left over."""
+        return not (self.missing or self.unexpected or self.mismatched_shape)
+
+    def summary(self, limit: int = 5) -> str:
+        """One line: the counts and the first ``limit`` names of each non-empty list."""
+
+        def names(keys: list[str]) -> str:
+            more = f", ... (+{len(keys) - limit})" if len(keys) > limit else ""
+            return ", ".join(keys[:limit]) + more
+
+        parts = [f"{len(self.matched)} matched"]
+        if self.missing:
+            parts.append(f"{len(self.missing)} missing [{names(self.missing)}]")
+        if self.unexpected:
+            parts.append(f"{len(self.unexpected)} unexpected [{names(self.unexpected)}]")
+        if self.mismatched_shape:
+            shown = [
+                f"{k} {tuple(self.shapes[k][0])}->{tuple(self.shapes[k][1])}"
+                for k in self.mismatched_shape
+            ]
+            parts.append(f"{len(shown)} shape mismatches [{names(shown)}]")
+        return "; ".join(parts)
+
+
+def _rename(key: str, prefix_map: Mapping[str, str] | None) -> str:
+    if not prefix_map:
+        return key
+    for old in sorted(prefix_map, key=len, reverse=True):  # longest prefix wins
+        if key.startswith(old):
+            return prefix_map[old] + key[len(old) :]
+    return key
+
+
+def load_state_dict_report(
+    module: nn.Module,
+    state_dict: Mapping[str, torch.Tensor],
+    *,
+    prefix_map: Mapping[str, str] | None = None,
+) -> LoadReport:
+    """Load every entry of ``state_dict`` whose name and shape match ``module``; never raise.
+
+    Args:
+        module: the module to load into (in place).
+        state_dict: checkpoint names to tensors; non-tensor values are ignored.
+        prefix_map: checkpoint-name prefix to module-name prefix, applied before matching
+            (longest prefix first; other keys unchanged), e.g. ``{"backbone.": ""}``.
+
+    Returns:
+        A :class:`LoadReport` with module names in each list, in the module's (or, for
+        ``unexpected``, the checkpoint's) order.
+    """
+    own = module.state_dict()
+    renamed: dict[str, torch.Tensor] = {}
+    for key, value in state_dict.items():
+        if isinstance(value, torch.Tensor):
+            renamed[_rename(key, prefix_map)] = value
+
+    load: dict[str, torch.Tensor] = {}
+    mismatched: list[str] = []
+    shapes: dict[str, tuple[tuple[int, ...], tuple[int, ...]]] = {}
+    for key, value in renamed.items():
+        if key not in own:
+            continue
+        if tuple(value.shape) != tuple(own[key].shape):
+            mismatched.append(key)
+            shapes[key] = (tuple(value.shape), tuple(own[key].shape))
+        else:
+            load[key] = value
+    module.load_state_dict(load, strict=False)
+    return LoadReport(
+        matched=[k for k in own if k in load],
+        missing=[k for k in own if k not in renamed and not k.endswith("num_batches_tracked")],
+        unexpected=[k for k in renamed if k not in own],
+        mismatched_shape=mismatched,
+        shapes=shapes,
+    )
+
+
+def _strip_module_prefix(state_dict: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    # (Distributed)DataParallel saves every key under "module."
+    return {(k[7:] if k.startswith("module.") else k): v for k, v in state_dict.items()}
+
+
+def _torch_load(path: Path) -> object:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as exc:
+        # The file pickles Python objects besides tensors (old training scripts store argparse
+        # namespaces or numpy scalars). Loading it runs code from the file, so say so.
+        log.warning(
+            "%s holds pickled Python objects besides tensors (%s); loading it with "
+            "weights_only=False, which executes code from the file: use only files you trust",
+            path,
+            str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+        )
+        return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
+    """Read a state dict from a local ``.pth``/``.pt``/``.ckpt`` or ``.safetensors`` file.
+
+    A torch file may hold a bare state dict or a dict with a ``state_dict`` key (CenterNet,
+    FairMOT, STCMOT, Lightning) or a ``model`` key; ``module.`` prefixes are removed. Torch
+    files are read with ``weights_only=True`` first; a file that needs full unpickling is read
+    again with a warning.
+
+    Raises:
+        StcmotError: the file is missing, unreadable, or holds no state dict.
+    """
+    p = Path(path).expanduser()
+    if not p.is_file():
+        raise StcmotError("weights file not found", file=p)
+    try:
+        if p.suffix == ".safetensors":
+            from safetensors.torch import load_file
+
+            obj: object = load_file(str(p), device="cpu")
+        else:
+            obj = _torch_load(p)
+    except Exception as exc:  # corrupt, truncated, or not a checkpoint at all
+        kind = "safetensors" if p.suffix == ".safetensors" else "torch"
+        raise StcmotError(
+            f"cannot read weights file as a {kind} checkpoint ({type(exc).__name__}: "
+            f"{str(exc).splitlines()[0] if str(exc) else ''})",
+            file=p,
+        ) from exc
+
+    if isinstance(obj, Mapping):
+        for key in ("state_dict", "model"):
+            inner = obj.get(key)
+            if isinstance(inner, Mapping):
+                obj = inner
+                break
+    if isinstance(obj, nn.Module):
+        obj = obj.state_dict()
+    if not isinstance(obj, Mapping):
+        raise StcmotError(f"weights file holds a {type(obj).__name__}, not a state dict", file=p)
+    tensors = {str(k): v for k, v in obj.items() if isinstance(v, torch.Tensor)}
+    if not tensors:
+        raise StcmotError(
+            "weights file holds no tensors (expected a state dict, or a dict with a "
+            "'state_dict' or 'model' entry)",
+            file=p,
+        )
+    return _strip_module_prefix(tensors)
+
+
+def _find_prefix(state_dict: Mapping[str, torch.Tensor], own: list[str]) -> str:
+    """The prefix ``P`` under which most of the module's keys sit (``''`` at the top level).
+
+    Candidates come from the module's first key (``base.base_layer.0.weight`` found as
+    ``model.backbone.base.base_layer.0.weight`` gives ``model.backbone.``); ties go to the
+    shortest.
+    """
+    if not own:
+        return ""
+    anchor = own[0]
+    candidates = {k[: -len(anchor)] for k in state_dict if k.endswith(anchor)}
+    candidates = {p for p in candidates if p == "" or p.endswith(".")} | {""}
+    return max(sorted(candidates, key=len), key=lambda p: sum(p + k in state_dict for k in own))
+
+
+def load_weights_file(
+    module: nn.Module,
+    path: str | os.PathLike,
+    *,
+    keep: Iterable[str] | None = None,
+    drop: Iterable[str] = (),
+) -> LoadReport:
+    """Load a local checkpoint into ``module`` and log the report.
+
+    The module's keys are found inside the file wherever they sit: at the top level (an
+    official CenterNet/FairMOT/STCMOT file, ``base.*``), or under a prefix such as
+    ``model.backbone.`` (a checkpoint of a whole stcmot network), found from the module's
+    first state-dict key. Keys outside that prefix belong to other parts and are ignored.
+
+    Args:
+        module: the backbone (or its body) to load into.
+        path: the checkpoint file.
+        keep: if given, only keys (after the prefix) starting with one of these are used, e.g.
+            ``("base.", "dla_up.", "ida_up.")``; the heads in the same file are not reported.
+        drop: key prefixes to discard on purpose (e.g. ``base.fc.``, the ImageNet classifier).
+
+    Raises:
+        StcmotError: the file cannot be read, or not one of its tensors fits the module.
+    """
+    state = read_checkpoint(path)
+    own = list(module.state_dict())
+    prefix = _find_prefix(state, own)
+    if prefix:
+        state = {k[len(prefix) :]: v for k, v in state.items() if k.startswith(prefix)}
+    if keep is not None:
+        keep = tuple(keep)
+        state = {k: v for k, v in state.items() if k.startswith(keep)}
+    drop = tuple(drop)
+    if drop:
+        state = {k: v for k, v in state.items() if not k.startswith(drop)}
+    report = load_state_dict_report(module, state)
+    if not report.matched:
+        example = ", ".join(list(state)[:3]) or "none"
+        raise StcmotError(
+            f"no tensor in the weights file fits {type(module).__name__} (its first key is "
+            f"{own[0] if own else '?'!r}; the file's: {example})",
+            file=path,
+        )
+    level = logging.WARNING if (report.missing or report.mismatched_shape) else logging.INFO
+    log.log(level, "loaded %s into %s: %s", path, type(module).__name__, report.summary())
+    return report

@@ -1,0 +1,152 @@
+"""The LightningModule: the network, its loss, optimizer and schedule, metrics and logging."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import lightning as L
+import torch
+from torchvision.ops import box_iou
+
+from stcmot.errors import StcmotError
+from stcmot.losses import STCMOTLoss
+from stcmot.models.decode import decode
+from stcmot.models.network import build_network
+
+
+def target_boxes(frame: Mapping[str, torch.Tensor], stride: int = 4) -> list[torch.Tensor]:
+    """Per image, the (n, 5) ``x1, y1, x2, y2, class`` ground truth in input pixels from targets."""
+    w_map = frame["hm"].shape[-1]
+    out = []
+    for ind, wh, reg, cls, mask in zip(
+        frame["ind"], frame["wh"], frame["reg"], frame["cls"], frame["mask"], strict=True
+    ):
+        m = mask.bool()
+        cx = (ind[m] % w_map).float() + reg[m, 0]
+        cy = torch.div(ind[m], w_map, rounding_mode="floor").float() + reg[m, 1]
+        half = wh[m] / 2
+        boxes = (
+            torch.stack([cx - half[:, 0], cy - half[:, 1], cx + half[:, 0], cy + half[:, 1]], 1)
+            * stride
+        )
+        out.append(torch.cat([boxes, cls[m, None].float()], 1))
+    return out
+
+
+def match_counts(
+    pred_boxes,
+    pred_scores,
+    pred_classes,
+    gt: list[torch.Tensor],
+    threshold: float,
+    iou: float = 0.5,
+):
+    """(true positives, detections, ground truths) at a score threshold, greedy IoU >= ``iou`` per class."""
+    tp = n_pred = n_gt = 0
+    for boxes, scores, classes, g in zip(pred_boxes, pred_scores, pred_classes, gt, strict=True):
+        keep = scores >= threshold
+        boxes, classes = boxes[keep], classes[keep]
+        n_pred += int(keep.sum())
+        n_gt += int(g.shape[0])
+        if boxes.shape[0] == 0 or g.shape[0] == 0:
+            continue
+        ious = box_iou(boxes, g[:, :4]) * (classes[:, None] == g[None, :, 4].long())  # (P, G)
+        # greedy in score order (detections come sorted by score from the decode)
+        used = torch.zeros(g.shape[0], dtype=torch.bool, device=g.device)
+        for row in ious:  # at most top_k rows per image; validation only
+            row = row.masked_fill(used, 0)
+            j = int(row.argmax())
+            if row[j] >= iou:
+                used[j] = True
+                tp += 1
+    return tp, n_pred, n_gt
+
+
+class STCMOTModule(L.LightningModule):
+    """STCMOT training as Lightning expects it.
+
+    Args:
+        recipe: the resolved recipe as a plain mapping (stored in every checkpoint, so that
+            :func:`stcmot.load_model` rebuilds the network through the registries).
+        num_ids: identities per class of the training split (sizes the ReID classifiers).
+    """
+
+    def __init__(self, recipe: Mapping[str, Any], num_ids: list[int]) -> None:
+        super().__init__()
+        self.save_hyperparameters({"recipe": dict(recipe), "num_ids": list(num_ids)})
+        model = recipe["model"]
+        self.net = build_network(model, recipe["data"]["input_size"])
+        self.loss = STCMOTLoss(num_ids, int(model["reid_dim"]), **dict(model.get("loss") or {}))
+        self.optim_cfg = dict(recipe["optim"])
+        self.val_threshold = 0.4  # official high-score band
+        self._val_counts = [0, 0, 0]
+
+    def forward(self, prev_images, cur_images):
+        return self.net(prev_images, cur_images)
+
+    def _step(self, batch, with_id: bool):
+        prev_out, cur_out = self.net(batch["prev"]["image"], batch["cur"]["image"])
+        loss, terms = self.loss(prev_out, cur_out, batch, with_id=with_id)
+        return loss, terms, cur_out
+
+    def training_step(self, batch, batch_idx: int):
+        loss, terms, _ = self._step(batch, with_id=True)
+        if not torch.isfinite(loss):
+            bad = [k for k, v in terms.items() if not torch.isfinite(v)]
+            raise StcmotError(
+                f"non-finite loss at epoch {self.current_epoch} step {self.global_step} "
+                f"(terms: {', '.join(bad) or 'loss'}); lower optim.lr or check the data"
+            )
+        b = batch["cur"]["image"].shape[0]
+        self.log_dict({f"train/{k}": v for k, v in terms.items()}, batch_size=b)
+        self.log("loss", terms["loss"], prog_bar=True, logger=False, batch_size=b)
+        return loss
+
+    def validation_step(self, batch, batch_idx: int):
+        loss, terms, cur_out = self._step(batch, with_id=False)
+        b = batch["cur"]["image"].shape[0]
+        self.log_dict(
+            {f"val/{k}": v for k, v in terms.items() if k != "id"}, batch_size=b, sync_dist=True
+        )
+        out = decode(cur_out["hm"], cur_out["wh"], cur_out["reg"], None, top_k=self.net.top_k)
+        counts = match_counts(
+            out.boxes, out.scores, out.classes, target_boxes(batch["cur"]), self.val_threshold
+        )
+        self._val_counts = [a + c for a, c in zip(self._val_counts, counts, strict=True)]
+
+    def on_validation_epoch_end(self) -> None:
+        tp, n_pred, n_gt = (torch.tensor(float(v), device=self.device) for v in self._val_counts)
+        if self.trainer.world_size > 1:
+            tp, n_pred, n_gt = (self.all_gather(v).sum() for v in (tp, n_pred, n_gt))
+        precision = tp / n_pred.clamp(min=1)
+        recall = tp / n_gt.clamp(min=1)
+        f1 = 2 * precision * recall / (precision + recall).clamp(min=1e-9)
+        self.log_dict({"val/precision": precision, "val/recall": recall, "val/f1": f1})
+        self._val_counts = [0, 0, 0]
+
+    def configure_optimizers(self):
+        cfg = self.optim_cfg
+        groups = [{"params": self.net.parameters()}, {"params": self.loss.parameters()}]
+        name = cfg["name"]
+        if name == "adam":
+            opt = torch.optim.Adam(groups, lr=cfg["lr"], weight_decay=cfg["weight_decay"])
+        elif name == "adamw":
+            opt = torch.optim.AdamW(groups, lr=cfg["lr"], weight_decay=cfg["weight_decay"])
+        else:
+            opt = torch.optim.SGD(
+                groups, lr=cfg["lr"], momentum=cfg["momentum"], weight_decay=cfg["weight_decay"]
+            )
+        steps, gamma, warmup = (
+            list(cfg["lr_steps"]),
+            float(cfg["lr_gamma"]),
+            int(cfg["warmup_epochs"]),
+        )
+
+        def factor(epoch: int) -> float:
+            # paper: x0.1 once epoch 20 is finished; optional linear warm-up first
+            f = gamma ** sum(epoch >= s for s in steps)
+            return f * min(1.0, (epoch + 1) / (warmup + 1)) if warmup > 0 else f
+
+        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}

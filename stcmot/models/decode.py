@@ -1,0 +1,81 @@
+"""Decode the network's maps into detections: sigmoid, 3x3 max-pool NMS, top-K, boxes."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+
+@dataclass
+class DecodedBatch:
+    """Top-K detections of a batch, in input-image pixels (before undoing the letterbox).
+
+    Attributes:
+        boxes: (B, K, 4) float ``x1, y1, x2, y2`` in input pixels.
+        scores: (B, K) sigmoid scores, descending per image.
+        classes: (B, K) int64 class indices.
+        embeddings: (B, K, D) L2-normalised embeddings, or None.
+        index: (B, K) int64 flat ``y * W + x`` of each detection on the output map.
+    """
+
+    boxes: Tensor
+    scores: Tensor
+    classes: Tensor
+    embeddings: Tensor | None
+    index: Tensor
+
+
+def peak_nms(heat: Tensor, kernel: int = 3) -> Tensor:
+    """Keep values equal to their ``kernel`` x ``kernel`` neighbourhood max; zero elsewhere."""
+    hmax = F.max_pool2d(heat, kernel, stride=1, padding=kernel // 2)
+    return heat * (hmax == heat)
+
+
+def decode(
+    hm: Tensor,
+    wh: Tensor,
+    reg: Tensor | None,
+    emb: Tensor | None = None,
+    *,
+    top_k: int = 200,
+    stride: int = 4,
+) -> DecodedBatch:
+    """Top-K peaks over all classes and positions (one flat top-K over C*H*W).
+
+    Args:
+        hm: (B, C, H, W) heatmap logits.
+        wh: (B, 2, H, W) box width and height in output-map pixels.
+        reg: (B, 2, H, W) sub-pixel centre offsets, or None.
+        emb: (B, D, H, W) embeddings, or None.
+        top_k: K, detections per image (official 200).
+        stride: input pixels per output-map pixel.
+    """
+    b, c, h, w = hm.shape
+    k = min(top_k, c * h * w)
+    heat = peak_nms(hm.sigmoid())
+    scores, flat = heat.reshape(b, -1).topk(k)  # (B, K)
+    classes = torch.div(flat, h * w, rounding_mode="floor")
+    index = flat - classes * (h * w)  # (B, K) position on the map
+    ys = torch.div(index, w, rounding_mode="floor").to(hm.dtype)
+    xs = (index - ys.long() * w).to(hm.dtype)
+
+    def gather(m: Tensor) -> Tensor:  # (B, D, H, W) -> (B, K, D)
+        return (
+            m.reshape(b, m.shape[1], h * w)
+            .gather(2, index[:, None, :].expand(-1, m.shape[1], -1))
+            .transpose(1, 2)
+        )
+
+    size = gather(wh)  # (B, K, 2)
+    if reg is not None:
+        off = gather(reg)
+        xs, ys = xs + off[..., 0], ys + off[..., 1]
+    else:
+        xs, ys = xs + 0.5, ys + 0.5
+    half_w, half_h = size[..., 0] / 2, size[..., 1] / 2
+    boxes = torch.stack([xs - half_w, ys - half_h, xs + half_w, ys + half_h], dim=-1) * stride
+    embeddings = None if emb is None else F.normalize(gather(emb), dim=-1)
+    return DecodedBatch(boxes, scores, classes, embeddings, index)

@@ -1,0 +1,197 @@
+"""The STCMOT network: backbone -> detection and ReID heads -> temporal heads (TEBM, TDRM).
+
+Training sees two frames (t-1, t) of one video; inference streams one frame at a time and
+keeps the previous frame's head outputs, so each frame costs one backbone pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from stcmot.detections import Detections
+from stcmot.errors import StcmotError
+from stcmot.models.decode import decode
+
+
+class STCMOTNet(nn.Module):
+    """One-shot detector + ReID network with optional temporal heads.
+
+    Args:
+        backbone: images (B, 3, H, W) -> (B, F, H/4, W/4); has ``out_channels``.
+        det: detection head with ``hm``, ``wh``, ``reg`` branches and ``heatmap(fm)``.
+        reid: ReID head, (B, F, h, w) -> (B, D, h, w).
+        tebm: temporal embedding boosting, ``(prev_id, cur_id) -> boosted cur_id``, or None.
+        tdrm: temporal detection refinement,
+            ``(prev_hm, prev_id, cur_id, cur_fm) -> map for the hm head`` (or heatmap logits
+            when ``tdrm.outputs_heatmap``), or None.
+        input_size: ``(height, width)`` the streaming step letterboxes frames to.
+        top_k: detections kept per frame by the decode (official 200).
+        score_threshold: the streaming step drops detections scoring below this.
+
+    Outputs of :meth:`forward`: ``(prev, cur)`` dicts; ``prev`` has ``hm`` (B, C, h, w) logits
+    and ``id`` (B, D, h, w) from the plain heads; ``cur`` has ``hm`` (refined by TDRM when
+    present), ``wh``, ``reg`` (B, 2, h, w) and ``id`` (boosted by TEBM when present).
+    """
+
+    def __init__(
+        self,
+        backbone: nn.Module,
+        det: nn.Module,
+        reid: nn.Module,
+        tebm: nn.Module | None = None,
+        tdrm: nn.Module | None = None,
+        *,
+        input_size: tuple[int, int] = (608, 1088),
+        top_k: int = 200,
+        score_threshold: float = 0.1,
+    ) -> None:
+        super().__init__()
+        self.backbone = backbone
+        self.det = det
+        self.reid = reid
+        self.tebm = tebm
+        self.tdrm = tdrm
+        self.input_size = (int(input_size[0]), int(input_size[1]))
+        self.top_k = int(top_k)
+        self.score_threshold = float(score_threshold)
+        self._prev: dict[str, Tensor] | None = None
+
+    # -- the two-frame forward (training, validation) -------------------------------------------
+    def previous_outputs(self, fm: Tensor) -> dict[str, Tensor]:
+        """Frame t-1: only the heatmap and the ReID map (official: no wh/reg for t-1)."""
+        return {"hm": self.det.heatmap(fm), "id": self.reid(fm)}
+
+    def current_outputs(self, fm: Tensor, prev: Mapping[str, Tensor]) -> dict[str, Tensor]:
+        """Frame t: all heads, with TEBM and TDRM applied (official detach points, §1.7)."""
+        cur_id = self.reid(fm)  # (B, D, h, w)
+        if self.tebm is not None:
+            cur_id = self.tebm(prev["id"].detach(), cur_id)
+        if self.tdrm is not None:
+            refined = self.tdrm(prev["hm"], prev["id"], cur_id.detach(), fm)
+            hm = (
+                refined
+                if getattr(self.tdrm, "outputs_heatmap", False)
+                else self.det.heatmap(refined)
+            )
+        else:
+            hm = self.det.heatmap(fm)
+        return {"hm": hm, "wh": self.det.wh(fm), "reg": self.det.reg(fm), "id": cur_id}
+
+    def forward(self, prev_images: Tensor, cur_images: Tensor) -> tuple[dict, dict]:
+        """Both frames through the backbone in one batched call, then the heads.
+
+        Args:
+            prev_images, cur_images: (B, 3, H, W) float RGB in [0, 1].
+        """
+        if prev_images.shape != cur_images.shape:
+            raise StcmotError(
+                f"frames t-1 and t must have the same shape, got {tuple(prev_images.shape)} "
+                f"and {tuple(cur_images.shape)}"
+            )
+        b = prev_images.shape[0]
+        fm = self.backbone(torch.cat([prev_images, cur_images], dim=0))  # (2B, F, h, w)
+        fm_prev, fm_cur = fm[:b], fm[b:]
+        prev = self.previous_outputs(fm_prev)
+        return prev, self.current_outputs(fm_cur, prev)
+
+    # -- streaming inference ------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget the previous frame (call between videos)."""
+        self._prev = None
+
+    @torch.inference_mode()
+    def step(self, image: np.ndarray) -> Detections:
+        """Detect in one video frame, using the previous frame's cached head outputs.
+
+        Args:
+            image: (H, W, 3) uint8 BGR frame of any size (letterboxed to ``input_size``).
+
+        Returns:
+            The frame's detections with boxes in the image's own pixel coordinates, scores,
+            classes and L2-normalised embeddings. The first frame after :meth:`reset` uses
+            itself as its previous frame (the official behaviour).
+        """
+        from stcmot.data.transforms import letterbox, to_tensor_layout
+
+        if not (
+            isinstance(image, np.ndarray)
+            and image.ndim == 3
+            and image.shape[2] == 3
+            and image.dtype == np.uint8
+        ):
+            raise StcmotError("step() expects an (H, W, 3) uint8 BGR image")
+        boxed, matrix = letterbox(image, self.input_size)
+        device = next(self.parameters()).device
+        x = torch.from_numpy(to_tensor_layout(boxed))[None].to(device)  # (1, 3, H, W)
+        fm = self.backbone(x)
+        plain = self.previous_outputs(fm)
+        cur = self.current_outputs(fm, plain if self._prev is None else self._prev)
+        self._prev = plain
+        out = decode(cur["hm"], cur["wh"], cur["reg"], cur["id"], top_k=self.top_k)
+        keep = out.scores[0] >= self.score_threshold
+        boxes = out.boxes[0][keep].float().cpu().numpy()
+        # undo the letterbox: input = s * original + t
+        scale, tx, ty = matrix[0, 0], matrix[0, 2], matrix[1, 2]
+        boxes[:, [0, 2]] = (boxes[:, [0, 2]] - tx) / scale
+        boxes[:, [1, 3]] = (boxes[:, [1, 3]] - ty) / scale
+        h, w = image.shape[:2]
+        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
+        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
+        return Detections(
+            boxes=boxes.astype(np.float32),
+            scores=out.scores[0][keep].float().cpu().numpy(),
+            classes=out.classes[0][keep].cpu().numpy().astype(np.int64),
+            embeddings=out.embeddings[0][keep].float().cpu().numpy(),
+        )
+
+
+def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet:
+    """The network from a recipe's ``model`` section, through the registries.
+
+    Each head is offered ``in_channels`` (the backbone's), ``num_classes``, ``dim`` (the ReID
+    width) and ``head_conv``; it receives those its constructor accepts.
+    """
+    from stcmot.backbones import BACKBONES
+    from stcmot.heads import HEADS
+
+    backbone = BACKBONES.build(model["backbone"])
+    heads = dict(model.get("heads") or {})
+    for required in ("det", "reid"):
+        if not heads.get(required):
+            raise StcmotError(
+                f"model.heads.{required} is required", field=f"model.heads.{required}"
+            )
+    offer = {
+        "in_channels": int(getattr(backbone, "out_channels", 64)),
+        "num_classes": int(model["num_classes"]),
+        "dim": int(model["reid_dim"]),
+        "head_conv": int(model["head_conv"]),
+    }
+    built = {k: HEADS.build(v, offer=offer) for k, v in heads.items() if v is not None}
+    unknown = set(built) - {"det", "reid", "tebm", "tdrm"}
+    if unknown:
+        raise StcmotError(
+            f"unknown head slot(s) {sorted(unknown)}: the network has det, reid, tebm, tdrm",
+            field="model.heads",
+        )
+    decode_cfg = dict(model.get("decode") or {})
+    net = STCMOTNet(
+        backbone,
+        built["det"],
+        built["reid"],
+        built.get("tebm"),
+        built.get("tdrm"),
+        input_size=tuple(input_size),
+        top_k=int(decode_cfg.get("top_k", 200)),
+        score_threshold=float(decode_cfg.get("score_threshold", 0.1)),
+    )
+    if model.get("weights"):
+        from stcmot.models.checkpoints import load_network_weights
+
+        net.load_report = load_network_weights(net, model["weights"])
+    return net

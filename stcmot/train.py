@@ -1,0 +1,168 @@
+"""``stcmot fit | validate | test``: compose recipe, DataModule, LightningModule and Trainer."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+from stcmot.errors import StcmotError
+
+RUN_DIR_ENV = "STCMOT_RUN_DIR"  # DDP children reuse the run folder rank 0 created
+
+
+def _container(cfg) -> dict:
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def _resume_paths(resume: str | os.PathLike) -> tuple[Path, Path]:
+    """(run folder, checkpoint) from ``--resume RUN_DIR`` or ``--resume path/to/last.ckpt``."""
+    path = Path(resume)
+    if path.is_dir():
+        ckpt = path / "checkpoints" / "last.ckpt"
+        run_dir = path
+    else:
+        ckpt, run_dir = path, path.parent.parent
+    if not ckpt.is_file():
+        raise StcmotError("nothing to resume: no checkpoint", file=ckpt)
+    return run_dir, ckpt
+
+
+def make_trainer(cfg, run_dir: Path, **overrides: Any):
+    """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``."""
+    import lightning as L
+    from lightning.pytorch.callbacks import (
+        LearningRateMonitor,
+        ModelCheckpoint,
+        RichProgressBar,
+        TQDMProgressBar,
+    )
+
+    cb = cfg.callbacks
+    ck = cb.checkpoint
+    callbacks = [
+        ModelCheckpoint(
+            dirpath=run_dir / "checkpoints",
+            monitor=ck.monitor,
+            mode=ck.mode,
+            save_last=ck.save_last,
+            save_top_k=ck.save_top_k if ck.monitor else 1,
+            every_n_epochs=ck.every_n_epochs,
+        )
+    ]
+    if cb.progress_bar == "rich":
+        callbacks.append(RichProgressBar())
+    elif cb.progress_bar == "tqdm":
+        callbacks.append(TQDMProgressBar())
+    logger: Any = False
+    if cfg.logger == "csv":
+        from lightning.pytorch.loggers import CSVLogger
+
+        logger = CSVLogger(run_dir, name="logs")  # logs/version_N: a resumed run adds a version
+    elif cfg.logger == "tensorboard":
+        from lightning.pytorch.loggers import TensorBoardLogger
+
+        logger = TensorBoardLogger(run_dir, name="logs")
+    if logger and cb.lr_monitor:
+        callbacks.append(LearningRateMonitor(logging_interval="epoch"))
+    kwargs = {
+        **_container(cfg)["trainer"],
+        "default_root_dir": str(run_dir),
+        "callbacks": callbacks,
+        "logger": logger,
+        "enable_progress_bar": cb.progress_bar != "none",
+        **overrides,
+    }
+    return L.Trainer(**kwargs)
+
+
+def fit(
+    cfg=None,
+    *,
+    resume: str | None = None,
+    name: str | None = None,
+    init: str | None = None,
+    overrides=(),
+) -> Path:
+    """Train a recipe; returns the run folder (``runs/fit/<name>``).
+
+    Args:
+        cfg: the loaded recipe (ignored when resuming: the run's own ``config.yaml`` is used).
+        resume: a run folder or checkpoint to continue exactly (optimizer, schedule, epoch).
+        name: run name (default: the recipe's).
+        init: a checkpoint whose network weights start the training (an stcmot checkpoint).
+        overrides: with ``resume``, ``key=value`` changes to the run's recipe (for example a
+            larger ``trainer.max_epochs`` to extend a finished run); saved into its config.yaml.
+    """
+    import lightning as L
+
+    from stcmot.config import TRAINING_PLUGINS, load_recipe
+    from stcmot.data.datamodule import PairDataModule
+    from stcmot.lit import STCMOTModule
+    from stcmot.runs import start_run
+
+    ckpt_path = None
+    if resume:
+        run_dir, ckpt_path = _resume_paths(resume)
+        cfg = load_recipe(run_dir / "config.yaml", overrides, plugins=TRAINING_PLUGINS)
+        if overrides:
+            from stcmot.config import save_recipe
+
+            save_recipe(cfg, run_dir / "config.yaml")
+    elif os.environ.get(RUN_DIR_ENV) and os.environ.get("LOCAL_RANK", "0") != "0":
+        run_dir = Path(os.environ[RUN_DIR_ENV])  # a DDP child process: rank 0 made the folder
+    else:
+        run_dir = None
+    if cfg is None:
+        raise StcmotError("fit needs a recipe (--recipe) or a run to resume (--resume)")
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    dm = PairDataModule(cfg.data, seed=int(cfg.seed))
+    dm.prepare_data()
+    dm.setup("fit")
+    module = STCMOTModule(_container(cfg), dm.num_ids)
+    if init:
+        from stcmot.models.api import read_training_checkpoint
+
+        state = read_training_checkpoint(init)["state_dict"]
+        module.net.load_state_dict(
+            {k[4:]: v for k, v in state.items() if k.startswith("net.")}, strict=False
+        )
+    if run_dir is None:
+        run_dir = start_run(cfg, "fit", name)
+    trainer = make_trainer(cfg, run_dir)
+    previous = os.environ.get(RUN_DIR_ENV)
+    os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
+    try:
+        trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt_path) if ckpt_path else None)
+    finally:
+        if previous is None:
+            os.environ.pop(RUN_DIR_ENV, None)
+        else:
+            os.environ[RUN_DIR_ENV] = previous
+    return run_dir
+
+
+def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:
+    """``validate`` or ``test`` a checkpoint on the recipe's val / test split."""
+    import lightning as L
+
+    from stcmot.data.datamodule import PairDataModule
+    from stcmot.lit import STCMOTModule
+    from stcmot.models.api import read_training_checkpoint
+    from stcmot.runs import start_run
+
+    read_training_checkpoint(ckpt)  # a clear error for a bad file
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    dm = PairDataModule(cfg.data, seed=int(cfg.seed))
+    module = STCMOTModule.load_from_checkpoint(ckpt, map_location="cpu")
+    run_dir = start_run(cfg, stage, name)
+    trainer = make_trainer(cfg, run_dir)
+    # both stages run the validation loop on the chosen split (test has no labels of its own)
+    if stage == "test":
+        dm.cfg["val"], dm.cfg["val_sequences"] = dm.cfg.get("test"), dm.cfg.get("test_sequences")
+    if not dm.cfg.get("val"):
+        raise StcmotError(f"the recipe has no data.{'test' if stage == 'test' else 'val'} split")
+    trainer.validate(module, datamodule=dm)
+    return run_dir
