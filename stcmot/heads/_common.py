@@ -74,13 +74,27 @@ class LayerNorm2d(nn.LayerNorm):
         return x.permute(0, 3, 1, 2)  # (B, C, H, W)
 
 
+def max_pool3x3(x: Tensor) -> Tensor:
+    """``F.max_pool2d(x, 3, stride=1, padding=1)``, exactly, as two separable shifted maxima.
+
+    Same values and gradients as the pooling layer, and several times faster on CPU for
+    contiguous (B, C, H, W) maps (the pooling kernel is slow there). Shapes: unchanged.
+    """
+    p = F.pad(x, (1, 1, 1, 1), value=float("-inf"))  # (B, C, H+2, W+2)
+    rows = torch.maximum(torch.maximum(p[..., :-2], p[..., 1:-1]), p[..., 2:])  # (B, C, H+2, W)
+    return torch.maximum(torch.maximum(rows[..., :-2, :], rows[..., 1:-1, :]), rows[..., 2:, :])
+
+
 def peak_nms(heat: Tensor, kernel: int = 3) -> Tensor:
     """Keep a value only where it is the maximum of its ``kernel`` x ``kernel`` window, else 0.
 
     Shapes: (B, C, H, W) -> (B, C, H, W). Used on sigmoid probabilities, where 0 is below every
     kept value.
     """
-    pooled = F.max_pool2d(heat, kernel, stride=1, padding=(kernel - 1) // 2)
+    if kernel == 3:
+        pooled = max_pool3x3(heat)
+    else:
+        pooled = F.max_pool2d(heat, kernel, stride=1, padding=(kernel - 1) // 2)
     return heat * (pooled == heat)
 
 

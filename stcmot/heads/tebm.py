@@ -10,7 +10,7 @@ from torch.nn import functional as F
 
 from stcmot.errors import StcmotError
 from stcmot.heads import HEADS
-from stcmot.heads._common import LayerNorm2d, check_variant
+from stcmot.heads._common import LayerNorm2d, check_variant, max_pool3x3
 
 __all__ = ["TEBM"]
 
@@ -107,7 +107,7 @@ class TEBM(nn.Module):
     def _aggregate_official(self, prev_id: Tensor, cur_id: Tensor) -> Tensor:
         b, d, h, w = cur_id.shape
         query = cur_id.mean(dim=(2, 3)).reshape(b, 1, d)  # (B, 1, D) GAP of the *current* map
-        memory = F.max_pool2d(prev_id, 3, stride=1, padding=1).reshape(b, d, h * w)  # (B, D, HW)
+        memory = max_pool3x3(prev_id).reshape(b, d, h * w)  # (B, D, HW)
         similarity = torch.bmm(query, memory)  # (B, 1, HW) official: dot product, not cosine
         aggregated = torch.bmm(memory, similarity.transpose(1, 2))  # (B, D, 1) sum over HW
         return aggregated.reshape(b, d, 1, 1)  # (B, D, 1, 1)

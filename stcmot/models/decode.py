@@ -8,6 +8,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from stcmot.heads._common import peak_nms
+
 
 @dataclass
 class DecodedBatch:
@@ -26,12 +28,6 @@ class DecodedBatch:
     classes: Tensor
     embeddings: Tensor | None
     index: Tensor
-
-
-def peak_nms(heat: Tensor, kernel: int = 3) -> Tensor:
-    """Keep values equal to their ``kernel`` x ``kernel`` neighbourhood max; zero elsewhere."""
-    hmax = F.max_pool2d(heat, kernel, stride=1, padding=kernel // 2)
-    return heat * (hmax == heat)
 
 
 def decode(

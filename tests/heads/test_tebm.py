@@ -203,3 +203,17 @@ def test_bad_variant_and_shapes() -> None:
     prev, cur = _maps()
     with pytest.raises(StcmotError, match="one shape"):
         TEBM()(prev[:, :, :8], cur)
+
+
+def test_max_pool3x3_equals_the_pooling_layer_with_gradients():
+    import torch.nn.functional as F
+
+    from stcmot.heads._common import max_pool3x3
+
+    x = torch.randn(2, 5, 7, 9, requires_grad=True)
+    y = x.detach().clone().requires_grad_(True)
+    a, b = max_pool3x3(x), F.max_pool2d(y, 3, stride=1, padding=1)
+    assert torch.equal(a, b)
+    g = torch.randn_like(a)
+    a.backward(g), b.backward(g)
+    assert torch.allclose(x.grad, y.grad)
