@@ -90,6 +90,26 @@ def find_recipe(spec: str | os.PathLike, relative_to: Path | None = None) -> Pat
 
 
 # -- reading YAML with line numbers ----------------------------------------------------------
+def _loader():
+    """PyYAML's safe loader, reading YAML 1.2 floats too (``5e-4``, ``1E5``: strings in YAML 1.1)."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    float_re = re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    )
+    Loader.add_implicit_resolver("tag:yaml.org,2002:float", float_re, list("-+0123456789."))
+    return Loader
+
+
+
 def _read_yaml(path: Path) -> tuple[dict, dict[str, int]]:
     """The file's mapping and the 1-based line of every dotted key in it."""
     import yaml
@@ -99,8 +119,8 @@ def _read_yaml(path: Path) -> tuple[dict, dict[str, int]]:
     except OSError as exc:
         raise RecipeError(f"cannot read recipe: {exc.strerror or exc}", file=path) from None
     try:
-        node = yaml.compose(text, Loader=yaml.SafeLoader)
-        data = yaml.safe_load(text)
+        node = yaml.compose(text, Loader=_loader())
+        data = yaml.load(text, Loader=_loader())
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = None if mark is None else mark.line + 1
@@ -141,7 +161,7 @@ def parse_overrides(overrides: Iterable[str]) -> list[tuple[str, Any, str]]:
                 file=_CLI,
             )
         try:
-            value = yaml.safe_load(raw) if raw.strip() else None
+            value = yaml.load(raw, Loader=_loader()) if raw.strip() else None
         except yaml.YAMLError:
             value = raw  # not YAML: keep the text as a string
         out.append((key, value, text))

@@ -175,3 +175,10 @@ def test_saved_recipe_reloads_identically(tmp_path):
     out = save_recipe(cfg, tmp_path / "run" / "config.yaml")
     again = load_recipe(out)
     assert again == cfg
+
+
+def test_yaml_1_2_floats(tmp_path):
+    """``5e-4`` is a string in YAML 1.1 (PyYAML); recipes read it as the float users mean."""
+    (tmp_path / "f.yaml").write_text("base: visdrone\noptim:\n  lr: 5e-4\n")
+    assert load_recipe(tmp_path / "f.yaml").optim.lr == pytest.approx(5e-4)
+    assert load_recipe("visdrone", ["optim.lr=1e-3"]).optim.lr == pytest.approx(1e-3)
