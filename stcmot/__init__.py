@@ -14,8 +14,26 @@ from stcmot.heads import HEADS
 from stcmot.necks import NECKS
 from stcmot.trackers import TRACKERS
 
+_LAZY = {  # heavy (torch) entry points, imported on first use
+    "build_model": "stcmot.models.api",
+    "load_model": "stcmot.models.api",
+    "Detections": "stcmot.detections",
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'stcmot' has no attribute {name!r}")
+
+
 __all__ = [
     "__version__",
+    "build_model",
+    "load_model",
+    "Detections",
     "Registry",
     "BACKBONES",
     "NECKS",
