@@ -131,8 +131,9 @@ class PairDataModule(L.LightningDataModule):
     def train_dataloader(self) -> DataLoader:
         return self._loader("train", train=True)
 
-    def val_dataloader(self) -> DataLoader:
-        return self._loader("val", train=False)
+    def val_dataloader(self):
+        # no validation split: an empty list makes Lightning skip the validation loop
+        return self._loader("val", train=False) if "val" in self.datasets else []
 
     def test_dataloader(self) -> DataLoader:
         return self._loader("test", train=False)

@@ -1,0 +1,82 @@
+"""The four Table II recipes build their networks and train a few steps each; DDP on CPU."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+import torch
+
+from stcmot.config import load_recipe
+from stcmot.data.synth import SynthConfig, synthesize
+from stcmot.models import load_model
+from stcmot.train import fit
+
+TABLE_II = {
+    "visdrone-fairmot": (False, False),
+    "visdrone-tebm": (True, False),
+    "visdrone-tdrm": (False, True),
+    "visdrone": (True, True),
+}
+
+
+@pytest.fixture(scope="module")
+def data(tmp_path_factory):
+    root = tmp_path_factory.mktemp("abl")
+    synthesize(root / "train", SynthConfig(sequences=1, frames=4, size=(320, 192), seed=9))
+    return root
+
+
+def _small(root, tmp):
+    return [
+        f"data.train={root}/train",
+        "data.val=null",
+        "data.test=null",
+        "data.input_size=[64,96]",
+        "data.batch_size=2",
+        "data.num_workers=0",
+        "model.backbone={name: tiny}",
+        "model.head_conv=16",
+        "trainer.max_epochs=1",
+        "trainer.limit_train_batches=2",
+        "trainer.accelerator=cpu",
+        "trainer.devices=1",
+        "callbacks.progress_bar=none",
+        "logger=none",
+        f"run.root={tmp}",
+    ]
+
+
+@pytest.mark.parametrize("recipe", list(TABLE_II))
+def test_table_ii_recipe_trains(recipe, data, tmp_path):
+    cfg = load_recipe(recipe, _small(data, tmp_path))
+    run = fit(cfg)
+    net = load_model(run / "checkpoints" / "last.ckpt")
+    has_tebm, has_tdrm = TABLE_II[recipe]
+    assert (net.tebm is not None, net.tdrm is not None) == (has_tebm, has_tdrm)
+    ckpt = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert ckpt["global_step"] == 2
+    assert any(k.startswith("net.tdrm.") for k in ckpt["state_dict"]) == has_tdrm
+
+
+def test_two_process_ddp_on_cpu(data, tmp_path):
+    """`trainer.strategy=ddp` with 2 CPU processes (gloo), through the console script."""
+    exe = shutil.which("stcmot")
+    if exe is None:
+        pytest.skip("stcmot console script not on PATH")
+    args = [exe, "fit", "--recipe", "visdrone", *_small(data, tmp_path)]
+    args = [a for a in args if not a.startswith("trainer.devices")]
+    args += ["trainer.devices=2", "trainer.strategy=ddp"]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    out = subprocess.run(args, capture_output=True, text=True, env=env, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    runs = list((tmp_path / "fit").iterdir())
+    assert [r.name for r in runs] == ["visdrone"]  # both ranks used one run folder
+    ckpt = torch.load(runs[0] / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    # 4 frames, 2 per device and batch: one optimizer step per epoch on each rank
+    assert ckpt["global_step"] == 1
+    assert "ddp" in str(ckpt["hyper_parameters"]["recipe"]["trainer"]["strategy"])
+    assert sys.executable
