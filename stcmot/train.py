@@ -64,6 +64,18 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
     elif cfg.logger == "tensorboard":
         from lightning.pytorch.loggers import TensorBoardLogger
 
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            try:
+                import tensorboardX  # noqa: F401
+            except ImportError:
+                raise StcmotError(
+                    "logger: tensorboard needs the tensorboard package (pip install tensorboard); "
+                    "or use logger=csv",
+                    field="logger",
+                ) from None
+
         logger = TensorBoardLogger(run_dir, name="logs")
     if logger and cb.lr_monitor:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
