@@ -1,0 +1,296 @@
+"""The tracker contract: :class:`Tracker` (``update(detections, frame=None)``, ``reset()``) and
+:class:`Tracks`, plus the shared machinery (input checks, per-class pools, ids, CMC)."""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from stcmot.detections import Detections
+from stcmot.errors import StcmotError
+
+__all__ = ["Tracker", "Tracks", "TrackStore", "InvalidDetectionsWarning", "as_detections"]
+
+
+class InvalidDetectionsWarning(UserWarning):
+    """Some input detections were dropped (non-finite values or non-positive width/height)."""
+
+
+@dataclass(frozen=True)
+class Tracks:
+    """The tracks a tracker reports for one frame.
+
+    Attributes:
+        boxes: (M, 4) float32 ``x1, y1, x2, y2`` in image pixels.
+        ids: (M,) int64 track ids, 1-based, unique within one tracker instance.
+        scores: (M,) float32 score of the detection last matched to each track.
+        classes: (M,) int64 class of the track.
+        det_index: (M,) int64 row of this frame's input detections each track was matched to
+            (-1 for a track reported without a detection in this frame).
+    """
+
+    boxes: np.ndarray
+    ids: np.ndarray
+    scores: np.ndarray
+    classes: np.ndarray
+    det_index: np.ndarray
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+    @classmethod
+    def empty(cls) -> Tracks:
+        return cls(
+            np.zeros((0, 4), np.float32),
+            np.zeros(0, np.int64),
+            np.zeros(0, np.float32),
+            np.zeros(0, np.int64),
+            np.zeros(0, np.int64),
+        )
+
+    @classmethod
+    def concat(cls, parts: list[Tracks]) -> Tracks:
+        if not parts:
+            return cls.empty()
+        return cls(*(np.concatenate([getattr(p, f) for p in parts]) for f in cls._fields()))
+
+    @staticmethod
+    def _fields() -> tuple[str, ...]:
+        return ("boxes", "ids", "scores", "classes", "det_index")
+
+    def take(self, index) -> Tracks:
+        return Tracks(*(getattr(self, f)[index] for f in self._fields()))
+
+    def as_array(self) -> np.ndarray:
+        """(M, 8) float64 ``x1, y1, x2, y2, track_id, score, class, det_index``."""
+        return np.concatenate(
+            [
+                self.boxes.astype(np.float64),
+                self.ids[:, None].astype(np.float64),
+                self.scores[:, None].astype(np.float64),
+                self.classes[:, None].astype(np.float64),
+                self.det_index[:, None].astype(np.float64),
+            ],
+            axis=1,
+        )
+
+
+def as_detections(detections) -> tuple[Detections, np.ndarray]:
+    """Validate one frame's input; return the usable detections and their input rows.
+
+    Args:
+        detections: a :class:`~stcmot.detections.Detections`, or an (N, 6) array ``x1, y1, x2,
+            y2, score, class`` / (N, 5) without class (class 0), or an empty array or list.
+
+    Returns:
+        ``(dets, index)``: the valid detections (boxes float32, scores float32, classes int64)
+        and ``index`` (K,) int64, their rows in the input.
+
+    Rows with a NaN or infinite value, or a non-positive width or height (``x2 <= x1`` or
+    ``y2 <= y1``), are dropped with an :class:`InvalidDetectionsWarning`; a wrongly shaped
+    input raises :class:`~stcmot.errors.StcmotError`.
+    """
+    if isinstance(detections, Detections):
+        dets = detections
+        n = len(dets)
+        boxes = (
+            np.asarray(dets.boxes, np.float32).reshape(-1, 4) if n else np.zeros((0, 4), np.float32)
+        )
+        scores = np.asarray(dets.scores, np.float32).reshape(-1)
+        classes = np.asarray(dets.classes).reshape(-1).astype(np.int64)
+        emb = None if dets.embeddings is None else np.asarray(dets.embeddings, np.float32)
+        if boxes.shape[0] != n or scores.shape[0] != n or classes.shape[0] != n:
+            raise StcmotError(
+                f"Detections arrays disagree: boxes {np.shape(dets.boxes)}, scores "
+                f"{np.shape(dets.scores)}, classes {np.shape(dets.classes)}"
+            )
+        if emb is not None:
+            if emb.ndim != 2 or emb.shape[0] != n:
+                raise StcmotError(f"embeddings must be (N, D) with N = {n}, got {emb.shape}")
+        finite = np.isfinite(boxes).all(1) & np.isfinite(scores)
+        if emb is not None:
+            finite &= np.isfinite(emb).all(1)
+        dets = Detections(boxes, scores, classes, emb)
+    else:
+        arr = np.asarray(detections, dtype=np.float64)
+        if arr.size == 0:
+            return Detections.empty(), np.zeros(0, np.int64)
+        if arr.ndim != 2 or arr.shape[1] not in (5, 6):
+            raise StcmotError(
+                "detections must be a Detections or an (N, 6) array x1, y1, x2, y2, score, class "
+                f"(or (N, 5) without class), got shape {arr.shape}"
+            )
+        finite = np.isfinite(arr).all(1)
+        safe = np.where(finite[:, None], arr, 0.0)  # no NaN cast to int
+        dets = Detections.from_array(safe)
+    b = dets.boxes
+    valid = finite & (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
+    index = np.flatnonzero(valid).astype(np.int64)
+    if len(index) < len(valid):
+        bad = np.flatnonzero(~valid)
+        warnings.warn(
+            f"dropped {len(bad)} of {len(valid)} detections with non-finite values or "
+            f"non-positive width/height (input rows {bad[:5].tolist()}"
+            f"{'...' if len(bad) > 5 else ''})",
+            InvalidDetectionsWarning,
+            stacklevel=3,
+        )
+        dets = dets.take(index)
+    return dets, index
+
+
+class TrackStore:
+    """The live tracks of one pool as a struct of arrays: each column has one row per track."""
+
+    def __init__(self, **columns: np.ndarray) -> None:
+        self._cols = {k: np.asarray(v) for k, v in columns.items()}
+
+    def __len__(self) -> int:
+        return len(next(iter(self._cols.values())))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self._cols[name]
+
+    def __setitem__(self, name: str, value: np.ndarray) -> None:
+        self._cols[name] = value
+
+    def append(self, **columns: np.ndarray) -> None:
+        """Add rows; every column must be given."""
+        if set(columns) != set(self._cols):
+            raise KeyError(f"columns {sorted(columns)} != {sorted(self._cols)}")
+        for k, v in columns.items():
+            old = self._cols[k]
+            v = np.asarray(v, dtype=old.dtype)
+            self._cols[k] = v.copy() if len(old) == 0 else np.concatenate([old, v])
+
+    def keep(self, index: np.ndarray) -> None:
+        """Keep only the rows ``index`` (a boolean mask or row indices), in that order."""
+        self._cols = {k: v[index] for k, v in self._cols.items()}
+
+
+class Tracker:
+    """Base class of every tracker: one interface, per-class pools, per-instance ids.
+
+    A subclass implements :meth:`_new_pool` (an empty :class:`TrackStore`) and :meth:`_step`
+    (one frame for one pool); it may override :meth:`_validate`.
+
+    Args:
+        per_class: one independent track pool per class (a detection is only associated with
+            tracks of its own class); ids stay unique across classes. When False, classes are
+            ignored in association and a track reports its last matched detection's class.
+        cmc: camera motion compensation, ``"none"`` (default), ``"sparse"`` or ``"ecc"`` (see
+            :mod:`stcmot.trackers.cmc`), a dict of :class:`~stcmot.trackers.cmc.CameraMotion`
+            arguments, or an object with ``estimate(frame, boxes)`` and ``reset()``. Needs the
+            frame in :meth:`update`.
+        min_box_area: report only tracks with box area > this (pixels^2); None: all. Filters
+            the output only (official STCMOT/FairMOT writers use 200; MOT17 ByteTrack 100).
+        max_aspect_ratio: report only tracks with width/height <= this; None: all (ByteTrack's
+            MOT17 value 1.6 deletes about a quarter of UAVDT vehicles; do not use it for UAV).
+    """
+
+    state_layout = "xyah"  # the Kalman state layout warped by CMC
+
+    def __init__(
+        self,
+        *,
+        per_class: bool = False,
+        cmc="none",
+        min_box_area: float | None = None,
+        max_aspect_ratio: float | None = None,
+    ) -> None:
+        from stcmot.trackers.cmc import make_cmc
+
+        self.per_class = bool(per_class)
+        self.cmc = make_cmc(cmc)
+        self.min_box_area = min_box_area
+        self.max_aspect_ratio = max_aspect_ratio
+        self.reset()
+
+    # -- public contract ----------------------------------------------------------------------
+    def reset(self) -> None:
+        """Forget every track; the next frame is frame 1 and the next id is 1."""
+        self.frame_id = 0
+        self._next_id = 1
+        self._pools: dict[int, TrackStore] = {}
+        if self.cmc is not None:
+            self.cmc.reset()
+
+    def update(self, detections, frame: np.ndarray | None = None) -> Tracks:
+        """Advance one frame.
+
+        Args:
+            detections: this frame's detections, a :class:`~stcmot.detections.Detections` or an
+                (N, 6) array ``x1, y1, x2, y2, score, class`` ((N, 5): class 0; empty: no
+                detections). Call it for every frame, empty ones included.
+            frame: the (H, W, 3) BGR image; needed only with camera motion compensation.
+
+        Returns:
+            The reported tracks of this frame, sorted by id; ``det_index`` refers to rows of
+            ``detections``.
+        """
+        dets, index = as_detections(detections)
+        self._validate(dets)
+        self.frame_id += 1
+        warp = None
+        if self.cmc is not None:
+            if frame is None:
+                raise StcmotError("camera motion compensation needs the frame: update(dets, frame)")
+            warp = self.cmc.estimate(frame, dets.boxes)
+        if self.per_class:
+            keys = sorted(set(self._pools) | set(np.unique(dets.classes).tolist()))
+        else:
+            keys = [0]
+        parts = []
+        for key in keys:
+            sel = np.flatnonzero(dets.classes == key) if self.per_class else np.arange(len(dets))
+            pool = self._pools.get(key)
+            if pool is None:
+                pool = self._pools[key] = self._new_pool()
+            out = self._step(pool, dets.take(sel) if self.per_class else dets, warp)
+            local = out.det_index
+            mapped = np.where(
+                local >= 0, index[sel[np.clip(local, 0, None)]] if len(sel) else -1, -1
+            )
+            parts.append(
+                Tracks(out.boxes, out.ids, out.scores, out.classes, mapped.astype(np.int64))
+            )
+            if self.per_class and len(pool) == 0:
+                del self._pools[key]
+        tracks = Tracks.concat(parts)
+        return self._filter_output(tracks)
+
+    @property
+    def num_tracks(self) -> int:
+        """Tracks held in memory (reported, unconfirmed and lost) over all pools."""
+        return sum(len(p) for p in self._pools.values())
+
+    # -- helpers for subclasses ---------------------------------------------------------------
+    def _new_ids(self, n: int) -> np.ndarray:
+        ids = np.arange(self._next_id, self._next_id + n, dtype=np.int64)
+        self._next_id += n
+        return ids
+
+    def _validate(self, dets: Detections) -> None:
+        """Raise StcmotError when the tracker cannot use these detections."""
+
+    def _new_pool(self) -> TrackStore:
+        raise NotImplementedError
+
+    def _step(self, pool: TrackStore, dets: Detections, warp: np.ndarray | None) -> Tracks:
+        """One frame for one pool; ``Tracks.det_index`` indexes ``dets``."""
+        raise NotImplementedError
+
+    def _filter_output(self, tracks: Tracks) -> Tracks:
+        b = tracks.boxes.astype(np.float64)
+        w, h = b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]
+        keep = np.ones(len(tracks), bool)
+        if self.min_box_area is not None:
+            keep &= w * h > self.min_box_area
+        if self.max_aspect_ratio is not None:
+            keep &= w <= self.max_aspect_ratio * h
+        return tracks.take(np.flatnonzero(keep)[np.argsort(tracks.ids[keep], kind="stable")])
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(frame_id={self.frame_id}, tracks={self.num_tracks})"

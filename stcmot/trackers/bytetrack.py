@@ -1,0 +1,373 @@
+"""ByteTrack: the STCMOT/FairMOT embedding cascade (``mode="reid"``) and the original IoU-only
+BYTETracker of ifzhang/ByteTrack (``mode="iou"``), vectorized over tracks and detections."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from stcmot.detections import Detections
+from stcmot.errors import StcmotError
+from stcmot.trackers import TRACKERS
+from stcmot.trackers.base import Tracker, Tracks, TrackStore
+from stcmot.trackers.cmc import warp_states
+from stcmot.trackers.kalman import XYAHKalmanFilter, xyah_to_xyxy, xyxy_to_xyah
+from stcmot.trackers.matching import (
+    candidate_pairs,
+    cosine_distance,
+    iou_matrix,
+    sparse_assignment,
+)
+
+__all__ = ["ByteTrack"]
+
+TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
+# Official quirk, kept for identical tracks: a lost track that expires is marked removed but
+# stays in the lost list for one more frame (``lost_stracks`` is filtered against the removed
+# list *before* this frame's removals are added), so it can still be re-found in stage 1 of the
+# next frame and counts as lost in the duplicate check. A track re-found that way is in the
+# removed list for good: the next time it is lost it is dropped at once.
+EXPIRED = 3
+
+# Defaults per mode. iou: ifzhang/ByteTrack BYTETracker and its demo arguments; reid: the STCMOT
+# (= FairMOT/MCMOT byte) tracker, official-code.md 5.3 and rows 31-34 of the decision table.
+_DEFAULTS = {
+    "iou": {
+        "track_thresh": 0.5,  # high-score band: score > track_thresh
+        "low_thresh": 0.1,  # low band: low_thresh < score < track_thresh
+        "match_thresh": 0.8,  # stage 1, 1 - IoU * score
+        "low_match_thresh": 0.5,  # stage 2 (low band), 1 - IoU
+        "unconfirmed_thresh": 0.7,  # 1 - IoU * score
+        "mot20": False,
+    },
+    "reid": {
+        "track_thresh": 0.4,  # conf_thres
+        "low_thresh": 0.2,
+        "match_thresh": 0.7,  # stage 1, embedding + motion
+        "iou_thresh": 0.5,  # stage 2, 1 - IoU, high band
+        "low_match_thresh": 0.4,  # stage 3, 1 - IoU, low band
+        "unconfirmed_thresh": 0.7,
+        "embedding_weight": 0.98,  # lambda: 0.98 cosine + 0.02 squared Mahalanobis
+        "gating_threshold": 9.4877,  # chi2(4 dof, 0.95)
+        "feature_momentum": 0.9,  # smooth = 0.9 smooth + 0.1 new
+    },
+}
+_REID_ONLY = ("iou_thresh", "embedding_weight", "gating_threshold", "feature_momentum")
+_IOU_ONLY = ("mot20",)
+
+
+@TRACKERS.register("bytetrack")
+class ByteTrack(Tracker):
+    """ByteTrack association with a high and a low score band (two modes).
+
+    ``mode="reid"`` (default) is the STCMOT tracker: stage 1 matches high-score detections to
+    tracked and lost tracks by the smoothed-embedding cosine distance fused with the gated
+    Mahalanobis distance; stage 2 by IoU; stage 3 matches low-score detections by IoU.
+    It needs ``Detections.embeddings``. ``mode="iou"`` is the original ByteTrack (no
+    embeddings). Defaults are the official values of each mode; None means "the mode's
+    default" (see ``docs/trackers.md``).
+
+    Args:
+        mode: ``"reid"`` or ``"iou"``.
+        track_thresh: high band, ``score > track_thresh`` (iou 0.5, reid 0.4).
+        low_thresh: low band, ``low_thresh < score < track_thresh`` (iou 0.1, reid 0.2).
+        new_track_thresh: a leftover high detection starts a track if ``score >=`` this
+            (iou ``track_thresh + 0.1``, reid ``track_thresh``).
+        match_thresh: stage-1 cost limit (iou 0.8 on ``1 - IoU * score``; reid 0.7 on the
+            fused embedding/motion cost).
+        iou_thresh: reid stage-2 limit on ``1 - IoU`` (0.5).
+        low_match_thresh: low-band stage limit on ``1 - IoU`` (iou 0.5, reid 0.4).
+        unconfirmed_thresh: limit for tracks seen once (0.7; iou mode fuses the score).
+        mot20: iou mode: do not multiply IoU by the detection score (ByteTrack's ``--mot20``).
+        embedding_weight: reid: weight of the cosine distance against the squared
+            Mahalanobis distance (0.98).
+        gating_threshold: reid: squared Mahalanobis gate (9.4877 = chi2 0.95, 4 dof).
+        feature_momentum: reid: EMA weight of the smoothed embedding (0.9).
+        track_buffer: frames a lost track is kept, at 30 frames/s (30).
+        frame_rate: the video's frames per second; the buffer is
+            ``int(frame_rate / 30 * track_buffer)`` frames, as in ByteTrack (30).
+        iou_plus_one: IoU with ``cython_bbox``'s +1 pixel convention, as both official codes.
+        output_box: ``"kalman"`` (the filtered state, official) or ``"detection"`` (the
+            matched input box).
+        per_class, cmc, min_box_area, max_aspect_ratio: see :class:`~stcmot.trackers.Tracker`.
+    """
+
+    def __init__(
+        self,
+        mode: str = "reid",
+        *,
+        track_thresh: float | None = None,
+        low_thresh: float | None = None,
+        new_track_thresh: float | None = None,
+        match_thresh: float | None = None,
+        iou_thresh: float | None = None,
+        low_match_thresh: float | None = None,
+        unconfirmed_thresh: float | None = None,
+        mot20: bool | None = None,
+        embedding_weight: float | None = None,
+        gating_threshold: float | None = None,
+        feature_momentum: float | None = None,
+        track_buffer: int = 30,
+        frame_rate: float = 30,
+        iou_plus_one: bool = True,
+        output_box: str = "kalman",
+        per_class: bool = False,
+        cmc="none",
+        min_box_area: float | None = None,
+        max_aspect_ratio: float | None = None,
+    ) -> None:
+        if mode not in _DEFAULTS:
+            raise StcmotError(f"bytetrack mode must be 'reid' or 'iou', got {mode!r}")
+        if output_box not in ("kalman", "detection"):
+            raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
+        given = {
+            "track_thresh": track_thresh,
+            "low_thresh": low_thresh,
+            "match_thresh": match_thresh,
+            "iou_thresh": iou_thresh,
+            "low_match_thresh": low_match_thresh,
+            "unconfirmed_thresh": unconfirmed_thresh,
+            "mot20": mot20,
+            "embedding_weight": embedding_weight,
+            "gating_threshold": gating_threshold,
+            "feature_momentum": feature_momentum,
+        }
+        other = _IOU_ONLY if mode == "reid" else _REID_ONLY
+        wrong = [k for k in other if given[k] is not None]
+        if wrong:
+            raise StcmotError(f"bytetrack mode={mode!r} has no parameter {', '.join(wrong)}")
+        p = {**_DEFAULTS[mode], **{k: v for k, v in given.items() if v is not None}}
+        self.mode = mode
+        self.track_thresh = float(p["track_thresh"])
+        self.low_thresh = float(p["low_thresh"])
+        if new_track_thresh is None:
+            new_track_thresh = self.track_thresh + 0.1 if mode == "iou" else self.track_thresh
+        self.new_track_thresh = float(new_track_thresh)
+        self.match_thresh = float(p["match_thresh"])
+        self.low_match_thresh = float(p["low_match_thresh"])
+        self.unconfirmed_thresh = float(p["unconfirmed_thresh"])
+        self.mot20 = bool(p.get("mot20", False))
+        self.iou_thresh = p.get("iou_thresh")
+        self.embedding_weight = p.get("embedding_weight")
+        self.gating_threshold = p.get("gating_threshold")
+        self.feature_momentum = p.get("feature_momentum")
+        self.track_buffer = int(track_buffer)
+        self.frame_rate = float(frame_rate)
+        self.max_time_lost = int(self.frame_rate / 30.0 * self.track_buffer)  # frames
+        self.iou_plus_one = bool(iou_plus_one)
+        self.output_box = output_box
+        self.kf = XYAHKalmanFilter()
+        super().__init__(
+            per_class=per_class,
+            cmc=cmc,
+            min_box_area=min_box_area,
+            max_aspect_ratio=max_aspect_ratio,
+        )
+
+    # -- Tracker hooks ------------------------------------------------------------------------
+    def _validate(self, dets: Detections) -> None:
+        if self.mode == "reid" and len(dets) and dets.embeddings is None:
+            raise StcmotError(
+                "bytetrack mode='reid' needs detection embeddings (Detections.embeddings); "
+                "pass Detections with embeddings or use mode='iou'"
+            )
+
+    def _new_pool(self) -> TrackStore:
+        return TrackStore(
+            mean=np.zeros((0, 8)),  # (T, 8) cx, cy, a, h and velocities
+            cov=np.zeros((0, 8, 8)),  # (T, 8, 8)
+            track_id=np.zeros(0, np.int64),
+            state=np.zeros(0, np.int8),  # TRACKED or LOST
+            activated=np.zeros(0, bool),  # False: seen once, not reported yet ("unconfirmed")
+            blacklisted=np.zeros(0, bool),  # re-found after expiring: dropped when lost again
+            score=np.zeros(0, np.float32),
+            cls=np.zeros(0, np.int64),
+            frame=np.zeros(0, np.int64),  # last frame matched ("end_frame")
+            start=np.zeros(0, np.int64),  # frame created ("start_frame")
+            det=np.zeros(0, np.int64),  # detection matched in this frame, -1 if none
+            box=np.zeros((0, 4), np.float32),  # that detection's box
+            feat=np.zeros((0, 0), np.float32),  # (T, D) smoothed embedding (reid mode)
+        )
+
+    def _iou_cost(self, a, b, scores=None):
+        """cost_block for candidate_pairs: ``1 - IoU`` (times the detection score if given)."""
+        plus = self.iou_plus_one
+
+        def block(r0, r1):
+            iou = iou_matrix(a[r0:r1], b, plus_one=plus)  # (r, M)
+            return 1.0 - (iou if scores is None else iou * scores[None, :])
+
+        return block
+
+    def _match(self, cost_block, n_rows, n_cols, thresh):
+        r, c, v = candidate_pairs(n_rows, n_cols, cost_block, thresh)
+        return sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh)
+
+    def _update_matched(self, pool, rows, det_rows, dets, meas):
+        """Kalman update (ByteTrack ``update``/``re_activate``) of pool rows with detections."""
+        if len(rows) == 0:
+            return
+        pool["mean"][rows], pool["cov"][rows] = self.kf.update(
+            pool["mean"][rows], pool["cov"][rows], meas[det_rows]
+        )
+        pool["blacklisted"][rows] |= pool["state"][rows] == EXPIRED
+        pool["state"][rows] = TRACKED
+        pool["activated"][rows] = True
+        pool["score"][rows] = dets.scores[det_rows]
+        pool["cls"][rows] = dets.classes[det_rows]
+        pool["frame"][rows] = self.frame_id
+        pool["det"][rows] = det_rows
+        pool["box"][rows] = dets.boxes[det_rows]
+        if self.mode == "reid":
+            new = _normalise(dets.embeddings[det_rows])
+            m = self.feature_momentum
+            pool["feat"][rows] = _normalise(m * pool["feat"][rows] + (1 - m) * new)
+
+    def _step(self, pool: TrackStore, dets: Detections, warp: np.ndarray | None) -> Tracks:
+        f = self.frame_id
+        if self.mode == "reid" and dets.embeddings is None:  # only an empty frame gets here
+            dets = Detections(dets.boxes, dets.scores, dets.classes, np.zeros((0, 1), np.float32))
+        scores = dets.scores
+        meas = xyxy_to_xyah(dets.boxes)  # (N, 4) float64
+        boxes = dets.boxes.astype(np.float64)
+        high = np.flatnonzero(scores > self.track_thresh)
+        low = np.flatnonzero((scores > self.low_thresh) & (scores < self.track_thresh))
+        pool["det"][:] = -1
+        state0 = pool["state"].copy()
+        unconfirmed = np.flatnonzero((state0 == TRACKED) & ~pool["activated"])
+        strack_pool = np.flatnonzero(((state0 == TRACKED) & pool["activated"]) | (state0 >= LOST))
+
+        # Predict tracked and lost tracks (not the unconfirmed ones, as official); a lost
+        # track's height velocity is zeroed first.
+        if len(strack_pool):
+            mean, cov = pool["mean"][strack_pool], pool["cov"][strack_pool]
+            mean[state0[strack_pool] != TRACKED, 7] = 0.0
+            pool["mean"][strack_pool], pool["cov"][strack_pool] = self.kf.predict(mean, cov)
+        if warp is not None and len(pool):
+            pool["mean"], pool["cov"] = warp_states(pool["mean"], pool["cov"], warp, "xyah")
+        track_boxes = xyah_to_xyxy(pool["mean"])  # (T, 4) predicted boxes
+
+        # Stage 1: high-score detections vs tracked + lost tracks.
+        if self.mode == "iou":
+            cost = self._iou_cost(
+                track_boxes[strack_pool], boxes[high], None if self.mot20 else scores[high]
+            )
+        else:
+            cost = self._embedding_cost(pool, strack_pool, dets, meas, high)
+        m, u_trk, u_det = self._match(cost, len(strack_pool), len(high), self.match_thresh)
+        self._update_matched(pool, strack_pool[m[:, 0]], high[m[:, 1]], dets, meas)
+        r_tracked = strack_pool[u_trk]
+        r_tracked = r_tracked[state0[r_tracked] == TRACKED]  # lost tracks wait for stage 1
+        r_high = high[u_det]
+
+        if self.mode == "reid":
+            # Stage 2: remaining high detections vs remaining tracked tracks, 1 - IoU.
+            cost = self._iou_cost(track_boxes[r_tracked], boxes[r_high])
+            m, u_trk, u_det = self._match(cost, len(r_tracked), len(r_high), self.iou_thresh)
+            self._update_matched(pool, r_tracked[m[:, 0]], r_high[m[:, 1]], dets, meas)
+            r_tracked, r_high = r_tracked[u_trk], r_high[u_det]
+
+        # Low-score stage (BYTE): low detections vs the still unmatched tracked tracks.
+        cost = self._iou_cost(track_boxes[r_tracked], boxes[low])
+        m, u_trk, _ = self._match(cost, len(r_tracked), len(low), self.low_match_thresh)
+        self._update_matched(pool, r_tracked[m[:, 0]], low[m[:, 1]], dets, meas)
+        pool["state"][r_tracked[u_trk]] = LOST  # unmatched low detections are dropped
+
+        # Unconfirmed tracks (seen once) vs the remaining high detections.
+        fuse = self.mode == "iou" and not self.mot20
+        cost = self._iou_cost(
+            track_boxes[unconfirmed], boxes[r_high], scores[r_high] if fuse else None
+        )
+        m, u_unc, u_det = self._match(cost, len(unconfirmed), len(r_high), self.unconfirmed_thresh)
+        self._update_matched(pool, unconfirmed[m[:, 0]], r_high[m[:, 1]], dets, meas)
+        remove = np.zeros(len(pool), bool)
+        remove[unconfirmed[u_unc]] = True
+        new = r_high[u_det]
+        new = new[scores[new] >= self.new_track_thresh]
+
+        # Lost tracks (lost before this frame and not found) expire after max_time_lost frames;
+        # expired ones not re-found go now, and re-found expired ones go as soon as lost again.
+        state = pool["state"]
+        expire = (state0 == LOST) & (state == LOST) & (f - pool["frame"] > self.max_time_lost)
+        state[expire] = EXPIRED
+        remove |= (state0 == EXPIRED) & (state == EXPIRED)
+        remove |= (state0 == TRACKED) & (state == LOST) & pool["blacklisted"]
+        pool.keep(~remove)
+
+        # New tracks, ids in detection order; reported at once only on the first frame.
+        if len(new):
+            mean, cov = self.kf.initiate(meas[new])
+            k = len(new)
+            feat = (
+                _normalise(dets.embeddings[new])
+                if self.mode == "reid"
+                else np.zeros((k, pool["feat"].shape[1]), np.float32)
+            )
+            pool.append(
+                mean=mean,
+                cov=cov,
+                track_id=self._new_ids(k),
+                state=np.full(k, TRACKED, np.int8),
+                activated=np.full(k, f == 1),
+                blacklisted=np.zeros(k, bool),
+                score=scores[new],
+                cls=dets.classes[new],
+                frame=np.full(k, f),
+                start=np.full(k, f),
+                det=new,
+                box=dets.boxes[new],
+                feat=feat,
+            )
+        self._remove_duplicates(pool)
+
+        out = np.flatnonzero((pool["state"] == TRACKED) & pool["activated"])
+        box = xyah_to_xyxy(pool["mean"][out]) if self.output_box == "kalman" else pool["box"][out]
+        return Tracks(
+            np.asarray(box, np.float32),
+            pool["track_id"][out].copy(),
+            pool["score"][out].copy(),
+            pool["cls"][out].copy(),
+            pool["det"][out].copy(),
+        )
+
+    def _embedding_cost(self, pool, rows, dets, meas, det_rows):
+        """cost_block: ``w * cosine + (1 - w) * maha^2``, inf where ``maha^2 > gate`` (FairMOT
+        ``fuse_motion``)."""
+        feat = pool["feat"][rows]
+        emb = dets.embeddings[det_rows]
+        z = meas[det_rows]
+        mean, cov = pool["mean"][rows], pool["cov"][rows]
+        w, gate = self.embedding_weight, self.gating_threshold
+
+        def block(r0, r1):
+            cos = cosine_distance(feat[r0:r1], emb)  # (r, M)
+            maha = self.kf.gating_distance(mean[r0:r1], cov[r0:r1], z)  # (r, M)
+            cost = w * cos + (1 - w) * maha
+            cost[maha > gate] = np.inf
+            return cost
+
+        return block
+
+    def _remove_duplicates(self, pool: TrackStore) -> None:
+        """Tracked and lost tracks with IoU > 0.85: keep the one tracked for longer (official
+        ``remove_duplicate_stracks``; a tie drops the tracked one)."""
+        tracked = np.flatnonzero(pool["state"] == TRACKED)
+        lost = np.flatnonzero(pool["state"] >= LOST)
+        if not len(tracked) or not len(lost):
+            return
+        b = xyah_to_xyxy(pool["mean"])
+        r, c, _ = candidate_pairs(
+            len(tracked), len(lost), self._iou_cost(b[tracked], b[lost]), 0.15
+        )
+        if not len(r):
+            return
+        p, q = tracked[r], lost[c]
+        age = pool["frame"] - pool["start"]
+        drop = np.where(age[p] > age[q], q, p)
+        keep = np.ones(len(pool), bool)
+        keep[drop] = False
+        pool.keep(keep)
+
+
+def _normalise(x: np.ndarray) -> np.ndarray:
+    x = np.asarray(x, dtype=np.float32)
+    return x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)

@@ -1,0 +1,166 @@
+"""Association costs (IoU, cosine, gated Mahalanobis) and assignment with a cost limit.
+
+Costs are computed in row blocks of at most ``BLOCK`` entries and kept only where they can
+match (cost below the threshold), so a frame with 10,000 tracks and 10,000 boxes never holds a
+dense 10,000 x 10,000 matrix. The assignment is then solved per connected component of the
+candidate graph; that is exact, because a pair above the limit is never matched.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+__all__ = [
+    "BLOCK",
+    "iou_matrix",
+    "cosine_distance",
+    "candidate_pairs",
+    "sparse_assignment",
+    "linear_assignment",
+]
+
+BLOCK = 1 << 20  # cost entries per block (8 MiB of float64)
+DENSE_LIMIT = 1 << 16  # larger candidate sub-problems are split into connected components
+
+
+def iou_matrix(a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> np.ndarray:
+    """(N, M) IoU of boxes a (N, 4) and b (M, 4), both ``x1, y1, x2, y2``.
+
+    Args:
+        plus_one: count both border pixels (width = x2 - x1 + 1), as ``cython_bbox``, which the
+            official ByteTrack and FairMOT/STCMOT trackers use; SORT does not.
+    """
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    off = 1.0 if plus_one else 0.0
+    iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]) + off
+    ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]) + off
+    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)  # (N, M)
+    area_a = (a[:, 2] - a[:, 0] + off) * (a[:, 3] - a[:, 1] + off)
+    area_b = (b[:, 2] - b[:, 0] + off) * (b[:, 3] - b[:, 1] + off)
+    union = area_a[:, None] + area_b[None, :] - inter
+    out = np.zeros_like(inter)
+    np.divide(inter, union, out=out, where=inter > 0)
+    return out
+
+
+def cosine_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, M) ``max(0, 1 - cos)`` of embeddings a (N, D) and b (M, D) (official: cdist cosine)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    a = a / np.maximum(np.linalg.norm(a, axis=1, keepdims=True), 1e-12)
+    b = b / np.maximum(np.linalg.norm(b, axis=1, keepdims=True), 1e-12)
+    return np.maximum(0.0, 1.0 - a @ b.T)
+
+
+def candidate_pairs(
+    n_rows: int,
+    n_cols: int,
+    cost_block: Callable[[int, int], np.ndarray],
+    thresh: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The (row, col, cost) triples with ``cost < thresh``, computed in row blocks.
+
+    Args:
+        cost_block: ``cost_block(r0, r1)`` returns the (r1 - r0, n_cols) costs of rows r0:r1;
+            NaN and inf entries never match.
+    Returns:
+        rows (K,), cols (K,) int64 and costs (K,) float64, row-major order.
+    """
+    rows, cols, costs = [], [], []
+    if n_rows and n_cols:
+        step = max(1, BLOCK // n_cols)
+        for r0 in range(0, n_rows, step):
+            block = cost_block(r0, min(n_rows, r0 + step))
+            r, c = np.nonzero(block < thresh)  # NaN compares False
+            rows.append(r + r0)
+            cols.append(c)
+            costs.append(block[r, c])
+    if not rows:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    return (
+        np.concatenate(rows).astype(np.int64),
+        np.concatenate(cols).astype(np.int64),
+        np.concatenate(costs).astype(np.float64),
+    )
+
+
+def sparse_assignment(
+    rows: np.ndarray,
+    cols: np.ndarray,
+    costs: np.ndarray,
+    shape: tuple[int, int],
+    fill: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Minimum-cost assignment over candidate pairs; every other pair costs ``fill``.
+
+    ``fill`` must not be below any candidate cost. Equivalent to a dense assignment of the
+    matrix (``fill`` everywhere, candidate costs where given) followed by dropping the pairs
+    that got ``fill``; solved independently per connected component of the candidate graph.
+
+    Returns:
+        matches (K, 2) int64 ``(row, col)`` sorted by row; unmatched rows and unmatched cols
+        (ascending).
+    """
+    n_rows, n_cols = shape
+    if len(rows) == 0:
+        return np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols)
+    ur, ri = np.unique(rows, return_inverse=True)
+    uc, ci = np.unique(cols, return_inverse=True)
+    if len(ur) * len(uc) <= DENSE_LIMIT:  # small: one dense problem over the involved rows/cols
+        sub = np.full((len(ur), len(uc)), fill, dtype=np.float64)
+        sub[ri, ci] = costs
+        a, b = linear_sum_assignment(sub)
+        ok = sub[a, b] < fill
+        m = np.stack([ur[a[ok]], uc[b[ok]]], axis=1).astype(np.int64)  # rows ascending
+        return m, np.setdiff1d(np.arange(n_rows), m[:, 0]), np.setdiff1d(np.arange(n_cols), m[:, 1])
+    graph = coo_matrix(
+        (np.ones(len(rows)), (rows, cols + n_rows)), shape=(n_rows + n_cols,) * 2
+    )  # bipartite: rows are nodes 0..R-1, cols R..R+C-1
+    _, label = connected_components(graph, directed=False)
+    comp = label[rows]  # (K,) component of each candidate
+    n_edges = np.bincount(comp, minlength=label.max() + 1)
+    single = n_edges[comp] == 1  # a lone candidate pair is always taken
+    matched = [np.stack([rows[single], cols[single]], axis=1)]
+    multi = ~single
+    if multi.any():
+        order = np.argsort(comp[multi], kind="stable")
+        r_m, c_m, v_m, k_m = (
+            rows[multi][order],
+            cols[multi][order],
+            costs[multi][order],
+            comp[multi][order],
+        )
+        bounds = np.flatnonzero(np.diff(k_m)) + 1
+        for r, c, v in zip(
+            np.split(r_m, bounds), np.split(c_m, bounds), np.split(v_m, bounds), strict=True
+        ):
+            ur, ri = np.unique(r, return_inverse=True)
+            uc, ci = np.unique(c, return_inverse=True)
+            sub = np.full((len(ur), len(uc)), fill, dtype=np.float64)  # (r, c) of one component
+            sub[ri, ci] = v
+            a, b = linear_sum_assignment(sub)
+            ok = sub[a, b] < fill
+            matched.append(np.stack([ur[a[ok]], uc[b[ok]]], axis=1))
+    m = np.concatenate(matched).astype(np.int64)
+    m = m[np.argsort(m[:, 0], kind="stable")]
+    um_rows = np.setdiff1d(np.arange(n_rows), m[:, 0])
+    um_cols = np.setdiff1d(np.arange(n_cols), m[:, 1])
+    return m, um_rows, um_cols
+
+
+def linear_assignment(cost: np.ndarray, thresh: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Assignment of a dense (N, M) cost matrix where pairs with ``cost >= thresh`` never match.
+
+    Same optimum as the official trackers' ``lap.lapjv(cost, extend_cost=True,
+    cost_limit=thresh)``: leaving a row and a column unmatched costs ``thresh`` in total, so a
+    pair is taken only if it lowers the total. Returns matches (K, 2), unmatched rows, cols.
+    """
+    cost = np.asarray(cost, dtype=np.float64)
+    r, c = np.nonzero(cost < thresh)
+    return sparse_assignment(r, c, cost[r, c], cost.shape, fill=float(thresh))

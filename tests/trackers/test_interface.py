@@ -1,0 +1,203 @@
+"""The tracker contract, for every registered tracker: inputs, ids, det_index, bad boxes."""
+
+from __future__ import annotations
+
+import sys
+
+import numpy as np
+import pytest
+
+from stcmot.detections import Detections
+from stcmot.errors import StcmotError
+from stcmot.trackers import TRACKERS, InvalidDetectionsWarning, Tracks, build
+
+CONFIGS = {
+    "bytetrack-iou": ("bytetrack", {"mode": "iou"}),
+    "bytetrack-reid": ("bytetrack", {"mode": "reid"}),
+    "sort": ("sort", {"max_age": 5, "min_hits": 1}),
+}
+
+
+def _make(key, **kw):
+    name, params = CONFIGS[key]
+    return build(name, **{**params, **kw})
+
+
+def _dets(arr, key):
+    """Detections with one fixed embedding per object slot (needed by reid mode)."""
+    arr = np.asarray(arr, np.float64).reshape(-1, 6)
+    emb = np.eye(8, dtype=np.float32)[np.arange(len(arr)) % 8]
+    return Detections.from_array(arr, emb) if key == "bytetrack-reid" else arr
+
+
+def _moving(n_frames=6, n=3):
+    base = np.array([[10.0 + 100 * i, 20, 50 + 100 * i, 80, 0.9, 0] for i in range(n)])
+    return [base + [2 * f, 0, 2 * f, 0, 0, 0] for f in range(n_frames)]
+
+
+def test_registry_and_build():
+    assert {"bytetrack", "sort"} <= set(TRACKERS.list())
+    assert TRACKERS.describe("sort").startswith("SORT")
+    t = TRACKERS.build({"name": "bytetrack", "mode": "iou"})
+    assert type(t).__name__ == "ByteTrack"
+
+
+def test_no_torch_import():
+    import subprocess
+
+    code = (
+        "import stcmot.trackers as t, sys; t.build('bytetrack', mode='iou'); t.build('sort'); "
+        "print('torch' in sys.modules, 'cv2' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+@pytest.mark.parametrize("key", ["bytetrack-iou", "sort"])
+def test_array_and_detections_inputs_agree(key):
+    a, b = _make(key), _make(key)
+    for arr in _moving():
+        ta = a.update(arr)
+        tb = b.update(Detections.from_array(arr))
+        np.testing.assert_array_equal(ta.as_array(), tb.as_array())
+    # (N, 5) means class 0
+    c = _make(key)
+    for arr in _moving():
+        out = c.update(arr[:, :5])
+    assert out.classes.tolist() == [0, 0, 0]
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+def test_output_layout_and_det_index(key):
+    t = _make(key, output_box="detection")
+    rng = np.random.default_rng(0)
+    for arr in _moving():
+        perm = rng.permutation(len(arr))
+        out = t.update(_dets(arr[perm], key))
+        assert isinstance(out, Tracks)
+        a = out.as_array()
+        assert a.shape == (len(out), 8) and a.dtype == np.float64
+        assert out.ids.dtype == np.int64 and out.det_index.dtype == np.int64
+        np.testing.assert_allclose(out.boxes, arr[perm][out.det_index, :4])
+        np.testing.assert_allclose(a[:, 7], out.det_index)
+        assert np.all(np.diff(out.ids) > 0)  # sorted by id
+    assert len(out) == 3
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+@pytest.mark.parametrize("empty", [np.zeros((0, 6)), np.zeros((0, 5)), [], np.zeros(0)])
+def test_empty_frames_age_and_remove_tracks(key, empty):
+    t = _make(key)
+    for arr in _moving(4):
+        t.update(_dets(arr, key))
+    held = t.num_tracks
+    assert held == 3
+    out = t.update(empty)
+    assert len(out) == 0 and out.as_array().shape == (0, 8)
+    for _ in range(40):
+        t.update(empty)
+    assert t.num_tracks == 0  # all expired (buffer 30 frames / max_age 5)
+
+
+def test_lost_track_rejoins_within_buffer_only():
+    box = np.array([[100.0, 100, 140, 180, 0.9, 0]])
+    # last matched at frame 3; expired when frame - 3 > 30; the official bookkeeping still lets
+    # it be re-found in the frame after it expired (a gap of 31 empty frames), not later
+    for gap, same in [(10, True), (30, True), (31, True), (32, False)]:
+        t = build("bytetrack", mode="iou", track_buffer=30)
+        for _ in range(3):
+            first = t.update(box).ids.tolist()
+        for _ in range(gap):
+            t.update(np.zeros((0, 6)))
+        t.update(box)
+        again = t.update(box).ids.tolist()
+        assert (again == first) is same, (gap, first, again)
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+def test_ids_per_instance_and_reset(key):
+    a, b = _make(key), _make(key)
+    for arr in _moving(3):
+        ia = a.update(_dets(arr, key)).ids.tolist()
+    for arr in _moving(3):
+        ib = b.update(_dets(arr, key)).ids.tolist()
+    assert ia == ib == [1, 2, 3]  # two instances never share a counter
+    a.reset()
+    assert a.frame_id == 0 and a.num_tracks == 0
+    shifted = [x + [500, 0, 500, 0, 0, 0] for x in _moving(3)]
+    for arr in shifted:
+        ia = a.update(_dets(arr, key)).ids.tolist()
+    assert ia == [1, 2, 3]
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+def test_per_class_pools_have_unique_ids(key):
+    arr = np.array(
+        [[10.0, 10, 50, 90, 0.9, 0], [10, 10, 50, 90, 0.9, 1], [200, 10, 240, 90, 0.9, 2]]
+    )
+    t = _make(key, per_class=True)
+    for f in range(5):
+        out = t.update(_dets(arr + [f, 0, f, 0, 0, 0], key))
+    assert len(out) == 3 and len(set(out.ids.tolist())) == 3
+    assert dict(zip(out.ids.tolist(), out.classes.tolist(), strict=True)) == {1: 0, 2: 1, 3: 2}
+    # a class-1 detection never continues the class-0 track
+    t2 = _make(key, per_class=True)
+    for f in range(3):
+        t2.update(_dets(arr[:1] + [f, 0, f, 0, 0, 0], key))
+    moved = arr[1:2] + [3, 0, 3, 0, 0, 0]
+    ids = set()
+    for _ in range(3):
+        ids |= set(t2.update(_dets(moved, key)).ids.tolist())
+    assert 1 not in ids
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+def test_invalid_boxes_are_dropped_with_warning(key):
+    arr = np.array(
+        [
+            [10.0, 10, 50, 90, 0.9, 0],
+            [np.nan, 10, 50, 90, 0.9, 0],
+            [60, 10, 100, 90, np.inf, 0],
+            [300, 10, 250, 90, 0.9, 0],
+            [400, 10, 440, 10, 0.9, 0],
+            [500, 10, 540, 90, 0.9, 0],
+        ]
+    )
+    t = _make(key, output_box="detection")
+    for _ in range(3):
+        with pytest.warns(InvalidDetectionsWarning, match="dropped 4 of 6"):
+            out = t.update(_dets(arr, key))
+    assert sorted(out.det_index.tolist()) == [0, 5]  # indices into the original input
+    assert np.isfinite(out.as_array()).all()
+
+
+def test_bad_shapes_raise():
+    t = build("sort")
+    with pytest.raises(StcmotError, match="shape"):
+        t.update(np.zeros((3, 4)))
+    with pytest.raises(StcmotError, match="embeddings"):
+        build("bytetrack").update(
+            Detections(
+                np.zeros((1, 4)) + [0, 0, 1, 1], np.ones(1), np.zeros(1, np.int64), np.zeros((2, 8))
+            )
+        )
+
+
+@pytest.mark.parametrize("key", ["bytetrack-iou", "sort"])
+def test_ten_thousand_boxes(key):
+    rng = np.random.default_rng(0)
+    xy = rng.uniform(0, 4000, (10_000, 2))
+    arr = np.column_stack(
+        [xy, xy + rng.uniform(5, 30, (10_000, 2)), rng.uniform(0.1, 1, 10_000), np.zeros(10_000)]
+    )
+    t = _make(key)
+    for _ in range(2):
+        out = t.update(arr + rng.normal(0, 0.5, arr.shape) * [1, 1, 1, 1, 0, 0])
+    assert len(out) > 1000
+
+
+def test_output_filters_are_opt_in():
+    arr = np.array([[0.0, 0, 100, 20, 0.9, 0], [200, 0, 205, 5, 0.9, 0]])  # wide car, tiny box
+    assert len(build("bytetrack", mode="iou").update(arr)) == 2
+    t = build("bytetrack", mode="iou", min_box_area=100, max_aspect_ratio=1.6)
+    assert len(t.update(arr)) == 0

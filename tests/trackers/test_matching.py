@@ -1,0 +1,84 @@
+"""IoU, cosine distance and the cost-limited assignment."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from stcmot.trackers import matching
+from stcmot.trackers.matching import (
+    candidate_pairs,
+    cosine_distance,
+    iou_matrix,
+    linear_assignment,
+)
+
+
+def test_iou_values_and_plus_one_convention():
+    a = np.array([[0.0, 0, 10, 10]])
+    b = np.array([[5.0, 0, 15, 10], [20, 20, 30, 30], [0, 0, 10, 10]])
+    np.testing.assert_allclose(iou_matrix(a, b), [[50 / 150, 0, 1]])
+    # cython_bbox: widths x2 - x1 + 1 -> 11 x 11 boxes, intersection 6 x 11
+    np.testing.assert_allclose(iou_matrix(a, b, plus_one=True), [[66 / (242 - 66), 0, 1]])
+    assert iou_matrix(np.zeros((0, 4)), b).shape == (0, 3)
+
+
+def test_cosine_distance_is_clipped_and_normalised():
+    a = np.array([[2.0, 0], [0, 1]])
+    b = np.array([[1.0, 0], [-1, 0], [1, 1]])
+    np.testing.assert_allclose(
+        cosine_distance(a, b), [[0, 2, 1 - 2**-0.5], [1, 1, 1 - 2**-0.5]], atol=1e-12
+    )
+
+
+def _brute(cost, thresh):
+    """Minimum of sum(matched cost) + thresh/2 per unmatched row and column, by enumeration."""
+    n, m = cost.shape
+    best = (n + m) * thresh / 2, []
+    for k in range(1, min(n, m) + 1):
+        for rows in itertools.combinations(range(n), k):
+            for cols in itertools.permutations(range(m), k):
+                pairs = list(zip(rows, cols, strict=True))
+                if any(cost[r, c] >= thresh for r, c in pairs):
+                    continue
+                total = sum(cost[r, c] for r, c in pairs) + (n + m - 2 * k) * thresh / 2
+                if total < best[0] - 1e-12:
+                    best = total, pairs
+    return sorted(best[1])
+
+
+@pytest.mark.parametrize("dense_limit", [0, 1 << 16])  # component split / one dense problem
+@pytest.mark.parametrize("seed", range(12))
+def test_assignment_is_the_cost_limited_optimum(seed, dense_limit, monkeypatch):
+    monkeypatch.setattr(matching, "DENSE_LIMIT", dense_limit)
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(1, 5, 2)
+    cost = rng.uniform(0, 1, (n, m))
+    cost[rng.random((n, m)) < 0.3] = np.inf  # gated pairs
+    m_, um_r, um_c = linear_assignment(cost, 0.6)
+    assert sorted(map(tuple, m_.tolist())) == _brute(cost, 0.6)
+    assert sorted([*m_[:, 0], *um_r]) == list(range(n))
+    assert sorted([*m_[:, 1], *um_c]) == list(range(m))
+
+
+def test_cost_limit_differs_from_hungarian_then_filter():
+    # A plain Hungarian takes (0,1) + (1,0) = 1.1 over (0,0) + (1,1) = 5.1, then drops (0,1) >
+    # 0.5 and keeps (1,0). lapjv with cost_limit 0.5 keeps (0,0): 0.1 + 0.5 for the unmatched
+    # row and column = 0.6 < 0.2 + 0.5.
+    cost = np.array([[0.1, 0.9], [0.2, 5.0]])
+    m, um_r, um_c = linear_assignment(cost, 0.5)
+    assert m.tolist() == [[0, 0]] and um_r.tolist() == [1] and um_c.tolist() == [1]
+
+
+def test_blocks_bound_memory(monkeypatch):
+    monkeypatch.setattr(matching, "BLOCK", 10)
+    calls = []
+
+    def block(r0, r1):
+        calls.append(r1 - r0)
+        return np.full((r1 - r0, 7), 0.1)
+
+    r, c, v = candidate_pairs(9, 7, block, 0.5)
+    assert max(calls) == 1 and len(r) == 63  # 10 // 7 = 1 row per block
