@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from pathlib import Path
 
 from stcmot.errors import StcmotError
 
@@ -76,13 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--resume", action="store_true", help="skip sequences whose results are complete"
     )
+    p.add_argument("--name", help="run name when --out is not given (default: the recipe's)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     p = sub.add_parser("eval", help="score tracking results with the official protocols")
     _add_common(p)
-    p.add_argument("--gt", required=True, help="ground-truth data set root")
-    p.add_argument("--results", required=True, help="folder of <seq>.txt result files")
-    p.add_argument("--protocol", choices=("visdrone", "uavdt", "mot"), default="visdrone")
-    p.add_argument("--out", help="write the metrics table here (CSV/JSON by extension)")
+    from stcmot.eval import cli as eval_cli
+
+    eval_cli.add_cli_arguments(p)
 
     p = sub.add_parser("export", help="export a trained network (ONNX)")
     _add_common(p)
@@ -153,15 +155,70 @@ def cmd_fit(args) -> int:
 
 
 def cmd_track(args) -> int:
-    if args.recipe:
-        from stcmot.config import load_recipe
+    from stcmot import track
+    from stcmot.config import load_recipe
+    from stcmot.runs import start_run
 
-        load_recipe(args.recipe, args.overrides)
-    return _not_available("track", "trackers and tracking runs are being built (issue 4)")
+    if bool(args.source) == bool(args.detections):
+        raise StcmotError(
+            "stcmot track: give --source (a video, image folder or data set, with --ckpt) or --detections"
+        )
+    if args.source and not args.ckpt:
+        raise StcmotError(
+            "stcmot track: --source needs a trained model (--ckpt); without one use --detections"
+        )
+    net = None
+    if args.ckpt:
+        from stcmot.models import load_model
+
+        net = load_model(args.ckpt)
+    if args.recipe:
+        base = args.recipe
+    elif net is not None:
+        base = dict(net.recipe)
+    else:  # detections only: nothing to train, the schema's defaults with an IoU tracker
+        base = {
+            "name": "detections",
+            "data": {"train": "unused"},
+            "tracker": {"name": "bytetrack", "mode": "iou"},
+        }
+    overrides = list(args.overrides)
+    if args.tracker:
+        overrides.insert(0, f"tracker={{name: {args.tracker}}}")
+    cfg = load_recipe(base, overrides, plugins=("trackers",), check_trainer=False)
+    from omegaconf import OmegaConf
+
+    recipe = OmegaConf.to_container(cfg, resolve=True)
+    made: list[Path] = []
+
+    def out() -> Path:  # the run folder is made once the first sequence is tracked
+        made.append(Path(args.out) if args.out else start_run(cfg, "track", args.name) / "results")
+        return made[0]
+
+    sources = (
+        track.model_sources(args.source)
+        if args.source
+        else track.detection_sources(args.detections)
+    )
+    categories = track.categories_of(recipe) if net is not None else None
+    track.run_tracking(
+        sources,
+        recipe["tracker"],
+        Path(args.out) if args.out else out,
+        net=net,
+        categories=categories,
+        fmt=args.format,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    print(f"results: {args.out or (made[0] if made else 'nothing tracked')}")
+    return 0
 
 
 def cmd_eval(args) -> int:
-    return _not_available("eval", "the official-grade evaluator is being built (issue 4)")
+    from stcmot.eval import cli as eval_cli
+
+    return eval_cli.run_cli(args)
 
 
 def cmd_export(args) -> int:

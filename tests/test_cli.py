@@ -82,8 +82,6 @@ def test_list(capsys):
 @pytest.mark.parametrize(
     "argv",
     [
-        ["track", "--source", "x"],
-        ["eval", "--gt", "g", "--results", "r"],
         ["export", "--ckpt", "c", "--out", "o"],
     ],
 )

@@ -110,3 +110,28 @@ def test_load_model_rejects_non_checkpoints(tmp_path):
     torch.save({"state_dict": {}}, tmp_path / "y.ckpt")
     with pytest.raises(StcmotError, match="not an stcmot training checkpoint"):
         load_model(tmp_path / "y.ckpt")
+
+
+def test_track_from_the_checkpoint_and_eval(trained, capsys):
+    tmp, run = trained
+    out = tmp / "tracked"
+    code = main(
+        [
+            "track",
+            "--ckpt",
+            str(run / "checkpoints" / "last.ckpt"),
+            "--source",
+            str(tmp / "data" / "val"),
+            "--out",
+            str(out),
+            "--no-progress",
+            "tracker.track_thresh=0.05",
+            "tracker.new_track_thresh=0.05",
+        ]
+    )
+    assert code == 0
+    (result,) = out.iterdir()
+    assert result.name == "synth_0000.txt"
+    capsys.readouterr()
+    assert main(["eval", "--gt", str(tmp / "data" / "val"), "--results", str(out)]) == 0
+    assert "OVERALL" in capsys.readouterr().out

@@ -1,0 +1,302 @@
+"""``stcmot track``: run a tracker over videos, image folders, data sets or detection files.
+
+Every frame of a sequence is stepped, from frame 1 to its last frame, including frames with
+no detections (the tracker ages its tracks); one result file per sequence is written
+atomically, so an interrupted run never leaves a half file and ``--resume`` can skip the
+sequences that are done.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stcmot.detections import Detections
+from stcmot.errors import DataError, StcmotError
+
+VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg")
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
+
+
+@dataclass
+class Source:
+    """One sequence to track: a name, its frame count and a way to read frame ``f`` (1-based)."""
+
+    name: str
+    num_frames: int
+    frames: Any = None  # callable f -> BGR image, or an iterator for videos
+    detections: dict[int, np.ndarray] = field(default_factory=dict)  # f -> (n, 6) rows
+
+
+# -- sources -----------------------------------------------------------------------------------
+def _image_folder(folder: Path) -> Source:
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    if not files:
+        raise DataError("no images in folder", file=folder)
+    from stcmot.data.pairs import read_image
+
+    return Source(folder.name, len(files), lambda f: read_image(files[f - 1]))
+
+
+def _video(path: Path) -> Source:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise DataError("cannot open video (unreadable or unsupported codec)", file=path)
+    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    cap.release()
+
+    def frames() -> Iterator[np.ndarray]:
+        cap = cv2.VideoCapture(str(path))
+        try:
+            while True:
+                ok, img = cap.read()
+                if not ok:
+                    return
+                yield img
+        finally:
+            cap.release()
+
+    if count <= 0:
+        # containers without a frame count: count by reading once
+        count = sum(1 for _ in frames())
+    if count == 0:
+        raise DataError("video has no frames", file=path)
+    return Source(path.stem, count, frames)
+
+
+def model_sources(source: str | os.PathLike) -> list[Source]:
+    """Sequences from a video file, an image folder or a data set root (format detected)."""
+    path = Path(source)
+    if not path.exists():
+        raise StcmotError("source not found", file=path)
+    if path.is_file():
+        if path.suffix.lower() not in VIDEO_SUFFIXES:
+            raise StcmotError(
+                f"not a video file (expected one of {', '.join(VIDEO_SUFFIXES)})", file=path
+            )
+        return [_video(path)]
+    if any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir()):
+        return [_image_folder(path)]
+    from stcmot.data import load_sequences
+    from stcmot.data.pairs import read_image
+
+    out = []
+    for seq in load_sequences(path):
+        out.append(
+            Source(seq.name, seq.num_frames, (lambda s: lambda f: read_image(s.frame_path(f)))(seq))
+        )
+    return out
+
+
+def _read_det_file(path: Path) -> tuple[dict[int, np.ndarray], int]:
+    """MOTChallenge ``det.txt`` (``frame,-1,x,y,w,h,score[,class...]``) to per-frame (n, 6) rows."""
+    from stcmot.data._parse import read_table
+
+    cols = ["frame", "id", "x", "y", "w", "h", "score", "class", "c9", "c10"]
+    table = read_table(path, cols, min_columns=7)
+    v = table.values  # (N, C)
+    if len(v) == 0:
+        return {}, 0
+    if not np.isfinite(v[:, :7]).all():
+        bad = int(np.nonzero(~np.isfinite(v[:, :7]).all(1))[0][0])
+        raise DataError("non-finite value", file=path, line=int(table.lines[bad]))
+    frames = v[:, 0].astype(np.int64)
+    if (frames < 1).any():
+        bad = int(np.nonzero(frames < 1)[0][0])
+        raise DataError(
+            "frame numbers start at 1", file=path, line=int(table.lines[bad]), field="frame"
+        )
+    # class in column 8 when present and not -1 (MOT det files write -1 there)
+    cls = v[:, 7] if v.shape[1] > 7 else np.full(len(v), -1.0)
+    cls = np.where(np.isfinite(cls) & (cls >= 0), cls, 0)
+    rows = np.stack([v[:, 2], v[:, 3], v[:, 2] + v[:, 4], v[:, 3] + v[:, 5], v[:, 6], cls], axis=1)
+    order = np.argsort(frames, kind="stable")
+    frames, rows = frames[order], rows[order]
+    uniq, starts = np.unique(frames, return_index=True)
+    ends = np.append(starts[1:], len(frames))
+    return {int(f): rows[a:b] for f, a, b in zip(uniq, starts, ends, strict=True)}, int(
+        frames.max()
+    )
+
+
+def detection_sources(detections: str | os.PathLike) -> list[Source]:
+    """Sequences from a ``det.txt`` file, a folder of ``<seq>.txt`` files, or a MOT layout."""
+    path = Path(detections)
+    if not path.exists():
+        raise StcmotError("detections not found", file=path)
+    if path.is_file():
+        files = [(path.parent.parent.name if path.name == "det.txt" else path.stem, path)]
+    else:
+        files = [(p.stem, p) for p in sorted(path.glob("*.txt"))]
+        files += [(p.parent.parent.name, p) for p in sorted(path.glob("*/det/det.txt"))]
+    if not files:
+        raise StcmotError("no detection files (<seq>.txt or <seq>/det/det.txt)", file=path)
+    out = []
+    for name, file in files:
+        dets, last = _read_det_file(file)
+        seqinfo = file.parent.parent / "seqinfo.ini"
+        if seqinfo.is_file():
+            from stcmot.data.mot import read_seqinfo
+
+            info = read_seqinfo(seqinfo)
+            last = max(last, int(info.seq_length or 0))
+        out.append(Source(name, last, None, dets))
+    return out
+
+
+# -- the tracking loop -------------------------------------------------------------------------
+@dataclass
+class SequenceResult:
+    name: str
+    frames: np.ndarray  # (N,)
+    ids: np.ndarray
+    boxes_xywh: np.ndarray  # (N, 4)
+    scores: np.ndarray
+    classes: np.ndarray  # category ids written to the file
+    num_frames: int
+    seconds: float
+    embeddings: np.ndarray | None = None  # (N, D) when the model gave them
+
+
+def track_source(
+    src: Source,
+    tracker,
+    net=None,
+    *,
+    categories: np.ndarray | None = None,
+    progress: bool = True,
+    keep_embeddings: bool = False,
+) -> SequenceResult:
+    """Step every frame 1..N of one sequence through the model (optional) and the tracker."""
+    tracker.reset()
+    if net is not None:
+        net.reset()
+    rows: list[np.ndarray] = []
+    embs: list[np.ndarray] = []
+    frame_iter = src.frames() if _is_generator(src.frames) else None  # videos are read in order
+    bar = _progress(src, progress)
+    start = time.perf_counter()
+    for f in range(1, src.num_frames + 1):
+        image = None
+        if net is not None or src.frames is not None:
+            image = next(frame_iter, None) if frame_iter is not None else src.frames(f)
+            if image is None:
+                break  # the video ended earlier than its header said
+        if net is not None:
+            dets = net.step(image)
+        else:
+            dets = Detections.from_array(src.detections.get(f, np.zeros((0, 6))))
+        tracks = tracker.update(dets, image)
+        if len(tracks):
+            a = tracks.as_array()  # (M, 8) x1,y1,x2,y2,id,score,class,det_index
+            rows.append(np.column_stack([np.full(len(a), f), a]))
+            if keep_embeddings and dets.embeddings is not None:
+                idx = a[:, 7].astype(np.int64)
+                e = np.zeros((len(a), dets.embeddings.shape[1]), np.float32)
+                e[idx >= 0] = dets.embeddings[idx[idx >= 0]]
+                embs.append(e)
+        if bar is not None:
+            bar.update(1)
+    seconds = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    r = np.concatenate(rows) if rows else np.zeros((0, 9))
+    cls = r[:, 7].astype(np.int64)
+    if categories is not None and len(cls):
+        cls = categories[cls]
+    xywh = (
+        np.column_stack([r[:, 1], r[:, 2], r[:, 3] - r[:, 1], r[:, 4] - r[:, 2]])
+        if len(r)
+        else np.zeros((0, 4))
+    )
+    return SequenceResult(
+        src.name,
+        r[:, 0].astype(np.int64),
+        r[:, 5].astype(np.int64),
+        xywh,
+        r[:, 6],
+        cls,
+        src.num_frames,
+        seconds,
+        np.concatenate(embs) if embs else None,
+    )
+
+
+def _is_generator(fn) -> bool:
+    import inspect
+
+    return inspect.isgeneratorfunction(fn)
+
+
+def _progress(src: Source, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=src.num_frames, desc=src.name, unit="frame", leave=False, file=sys.stderr)
+
+
+def build_tracker(spec: Any):
+    from stcmot.trackers import TRACKERS
+
+    return TRACKERS.build(spec)
+
+
+def categories_of(recipe: dict) -> np.ndarray:
+    """Class index -> the data set category written to result files (first of each group)."""
+    groups = recipe["data"]["classes"]
+    return np.array([g[0] if isinstance(g, list) else g for g in groups], dtype=np.int64)
+
+
+def run_tracking(
+    sources: list[Source],
+    tracker_spec: Any,
+    out_dir,
+    *,
+    net=None,
+    categories: np.ndarray | None = None,
+    fmt: str = "visdrone",
+    resume: bool = False,
+    progress: bool = True,
+) -> list[SequenceResult]:
+    """Track every source and write ``<out_dir>/<seq>.txt`` for each (atomically).
+
+    ``out_dir`` may be a callable that makes the folder: it is called once the first sequence
+    has been tracked, so a run that fails at once leaves nothing behind.
+    """
+    from stcmot.eval.results import write_results
+
+    tracker = build_tracker(tracker_spec)
+    done = []
+    folder = None if callable(out_dir) else Path(out_dir)
+    for src in sources:
+        if resume and folder is not None and (folder / f"{src.name}.txt").is_file():
+            print(
+                f"{src.name}: done already, skipped ({folder / f'{src.name}.txt'})", file=sys.stderr
+            )
+            continue
+        res = track_source(src, tracker, net, categories=categories, progress=progress)
+        if folder is None:
+            folder = Path(out_dir())
+        target = folder / f"{src.name}.txt"
+        write_results(
+            target, res.frames, res.ids, res.boxes_xywh, res.scores, res.classes, format=fmt
+        )
+        fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
+        print(
+            f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, {fps:.1f} frames/s -> {target}",
+            file=sys.stderr,
+        )
+        done.append(res)
+    return done

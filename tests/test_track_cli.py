@@ -1,0 +1,133 @@
+"""`stcmot track` from detection files and from a trained model, then `stcmot eval` on the results."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from stcmot import load_sequences
+from stcmot.cli import main
+from stcmot.data.synth import SynthConfig, synthesize
+from stcmot.eval.results import read_results
+
+
+@pytest.fixture(scope="module")
+def synth(tmp_path_factory):
+    root = tmp_path_factory.mktemp("trk")
+    synthesize(root / "data", SynthConfig(sequences=2, frames=12, size=(320, 192), seed=4))
+    dets = root / "dets"
+    dets.mkdir()
+    rng = np.random.default_rng(0)
+    for s in load_sequences(root / "data"):
+        a = s.annotations
+        keep = rng.random(len(a)) > 0.1  # drop 10% of the boxes, jitter the rest
+        n = int(keep.sum())
+        rows = np.column_stack(
+            [
+                a.frame[keep],
+                -np.ones(n),
+                a.boxes[keep] + rng.normal(0, 0.5, (n, 4)),
+                rng.uniform(0.6, 1.0, n),
+                a.category[keep],
+                -np.ones(n),
+                -np.ones(n),
+            ]
+        )
+        np.savetxt(
+            dets / f"{s.name}.txt", rows[rows[:, 0] != 5], fmt="%.3f", delimiter=","
+        )  # frame 5 empty
+    return root
+
+
+def test_track_detections_then_eval(synth, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert (
+        main(
+            [
+                "track",
+                "--detections",
+                str(synth / "dets"),
+                "--out",
+                str(out),
+                "--no-progress",
+                "tracker.mode=iou",
+                "tracker.track_thresh=0.5",
+            ]
+        )
+        == 0
+    )
+    files = sorted(p.name for p in out.iterdir())
+    assert files == ["synth_0000.txt", "synth_0001.txt"]
+    res = read_results(out / "synth_0000.txt", "visdrone")
+    assert res.frame.min() >= 1 and res.frame.max() <= 12
+    # every id is unique within a frame, and categories are VisDrone ids
+    pairs = res.frame * 100000 + res.track_id
+    assert len(np.unique(pairs)) == len(pairs)
+    assert set(np.unique(res.category)) <= set(range(1, 11))
+    capsys.readouterr()
+    report = tmp_path / "m.json"
+    assert (
+        main(["eval", "--gt", str(synth / "data"), "--results", str(out), "--json", str(report)])
+        == 0
+    )
+    m = json.loads(report.read_text())["overall"]
+    # GT-derived detections with 10% dropped and one frame empty: a good but imperfect score
+    assert 30 < m["MOTA"] < 100 and m["IDSW"] >= 0 and m["TP"] > 0
+
+
+def test_resume_skips_finished_sequences(synth, tmp_path, capsys):
+    out = tmp_path / "res"
+    assert (
+        main(
+            [
+                "track",
+                "--detections",
+                str(synth / "dets"),
+                "--out",
+                str(out),
+                "--no-progress",
+                "--tracker",
+                "sort",
+            ]
+        )
+        == 0
+    )
+    first = (out / "synth_0000.txt").read_bytes()
+    (out / "synth_0001.txt").unlink()
+    capsys.readouterr()
+    assert (
+        main(
+            [
+                "track",
+                "--detections",
+                str(synth / "dets"),
+                "--out",
+                str(out),
+                "--no-progress",
+                "--tracker",
+                "sort",
+                "--resume",
+            ]
+        )
+        == 0
+    )
+    err = capsys.readouterr().err
+    assert "synth_0000: done already" in err and (out / "synth_0001.txt").is_file()
+    assert (out / "synth_0000.txt").read_bytes() == first
+
+
+def test_track_errors_leave_nothing(synth, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # reid mode needs embeddings, which detection files do not have
+    code = main(
+        ["track", "--detections", str(synth / "dets"), "tracker.mode=reid", "--no-progress"]
+    )
+    assert code == 2 and "embeddings" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+    assert main(["track", "--source", str(synth / "data")]) == 2
+    assert "--ckpt" in capsys.readouterr().err
+    assert main(["track", "--detections", str(tmp_path / "nope")]) == 2
+    assert main(["track", "--detections", str(synth / "dets"), "--tracker", "bytetrak"]) == 2
+    assert "did you mean 'bytetrack'" in capsys.readouterr().err
