@@ -1,28 +1,37 @@
-# A small CPU-sized run on synthetic UAV video (written by `stcmot synth`, no download):
-# both temporal heads, a light backbone, 10 VisDrone classes, a short schedule.
+# A CPU-sized run on synthetic UAV video (written by `stcmot synth` on first use, no download):
+# both temporal heads, a small backbone, the 5 VisDrone-evaluated classes, a short schedule.
+# Trains in about 15 minutes on 2 CPU cores.
 base: visdrone
 name: synthetic
 
 model:
-  backbone: {name: "timm:resnet18"}
+  backbone: {name: "timm:regnetx_002"}
   head_conv: 64
 
 data:
   train: ${oc.env:STCMOT_DATA,data}/synthetic/train
   val: ${oc.env:STCMOT_DATA,data}/synthetic/val
   test: null
-  input_size: [192, 320]
+  classes: [1, 4, 5, 6, 9]        # pedestrian, car, van, truck, bus (VisDrone Task 4b classes)
+  num_classes: 5
+  input_size: [320, 512]
   batch_size: 4
   num_workers: 0
   max_objects: 128
-  synth: {sequences: 4, frames: 40, size: [640, 384], seed: 0}
+  augment:
+    scale: [0.75, 1.25]
+  # many short sequences: more scenes (day, night, roads) for the same number of frames
+  synth: {sequences: 12, frames: 20, size: [512, 320], seed: 0, difficulty: 0.3}
 
 optim:
-  lr: 2.0e-4
-  lr_steps: [4]
+  lr: 1.0e-3
+  lr_steps: [8]
 
 trainer:
-  max_epochs: 5
+  max_epochs: 10
   accelerator: cpu
   devices: 1
-  log_every_n_steps: 5
+  log_every_n_steps: 10
+
+callbacks:
+  checkpoint: {monitor: val/f1, mode: max}

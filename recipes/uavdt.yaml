@@ -18,6 +18,9 @@ data:
   num_classes: 1
   drop_occlusion: null
 
+callbacks:
+  checkpoint: {monitor: null}   # no validation split: keep the last checkpoint
+
 tracker:
   per_class: false
 

@@ -45,6 +45,9 @@ trainer:
   precision: 32-true
   log_every_n_steps: 50
 
+callbacks:
+  checkpoint: {monitor: val/f1, mode: max}   # best checkpoint by validation detection F1
+
 tracker:
   name: bytetrack
   mode: reid

@@ -118,6 +118,9 @@ class EvalSection:
     protocol: Literal["visdrone", "uavdt", "mot"] = "visdrone"
     classes: list[int] | None = None  # None = the protocol's own classes
     iou_threshold: float = 0.5
+    # During fit: track the validation sequences with the recipe's tracker and log val/MOTA,
+    # val/IDF1 every N epochs (0 = after the last epoch only; negative = never).
+    track_every_n_epochs: int = 0
 
 
 @dataclass

@@ -67,13 +67,17 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(p)
     p.add_argument("--recipe", "-r", help="recipe (defaults to the checkpoint's own)")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="recipe/tracker overrides")
-    p.add_argument("--ckpt", help="trained checkpoint")
+    p.add_argument("--ckpt", "--checkpoint", dest="ckpt", help="trained checkpoint")
     p.add_argument("--source", help="video file, image folder or data set root")
     p.add_argument("--detections", help="MOTChallenge det.txt file or folder (no model needed)")
     p.add_argument("--tracker", help="tracker name (default: the recipe's)")
     p.add_argument("--out", help="folder for <seq>.txt results (default: a new run folder)")
     p.add_argument("--format", choices=("visdrone", "mot"), default="visdrone")
-    p.add_argument("--video", action="store_true", help="also render an MP4 per sequence")
+    p.add_argument(
+        "--video",
+        action="store_true",
+        help="also write <seq>.mp4 (boxes, ids, trails), <seq>_strip.png and <seq>_embeddings.png",
+    )
     p.add_argument(
         "--resume", action="store_true", help="skip sequences whose results are complete"
     )
@@ -210,6 +214,7 @@ def cmd_track(args) -> int:
         fmt=args.format,
         resume=args.resume,
         progress=not args.no_progress,
+        video=args.video,
     )
     print(f"results: {args.out or (made[0] if made else 'nothing tracked')}")
     return 0
@@ -222,7 +227,27 @@ def cmd_eval(args) -> int:
 
 
 def cmd_export(args) -> int:
-    return _not_available("export", "ONNX export is being built (issue 5)")
+    import re
+
+    from stcmot.export import export_onnx, verify_onnx
+    from stcmot.models import load_model
+
+    size = None
+    if args.input_size:
+        m = re.fullmatch(r"(\d+)x(\d+)", args.input_size)
+        if not m:
+            raise StcmotError(
+                f"--input-size: expected HxW such as 608x1088, got {args.input_size!r}"
+            )
+        size = (int(m.group(1)), int(m.group(2)))
+    net = load_model(args.ckpt)
+    path = export_onnx(net, args.out, input_size=size)
+    diff = verify_onnx(net, path, input_size=size)
+    note = (
+        "" if diff is None else f"; onnxruntime matches PyTorch to {diff:.2e} (max abs difference)"
+    )
+    print(f"wrote {path}{note}")
+    return 0
 
 
 def cmd_synth(args) -> int:

@@ -109,7 +109,6 @@ def _loader():
     return Loader
 
 
-
 def _read_yaml(path: Path) -> tuple[dict, dict[str, int]]:
     """The file's mapping and the 1-based line of every dotted key in it."""
     import yaml

@@ -269,12 +269,19 @@ def run_tracking(
     fmt: str = "visdrone",
     resume: bool = False,
     progress: bool = True,
+    video: bool = False,
 ) -> list[SequenceResult]:
     """Track every source and write ``<out_dir>/<seq>.txt`` for each (atomically).
 
     ``out_dir`` may be a callable that makes the folder: it is called once the first sequence
-    has been tracked, so a run that fails at once leaves nothing behind.
+    has been tracked, so a run that fails at once leaves nothing behind. With ``video``, each
+    sequence also gets ``<seq>.mp4`` (boxes, ids, trails), ``<seq>_strip.png`` (sample frames)
+    and, with a model, ``<seq>_embeddings.png`` (the identities' embeddings projected to 2-D).
     """
+    if video and any(src.frames is None for src in sources):
+        raise StcmotError(
+            "--video needs the images: track with --source (detection files have none)"
+        )
     from stcmot.eval.results import write_results
 
     tracker = build_tracker(tracker_spec)
@@ -286,13 +293,34 @@ def run_tracking(
                 f"{src.name}: done already, skipped ({folder / f'{src.name}.txt'})", file=sys.stderr
             )
             continue
-        res = track_source(src, tracker, net, categories=categories, progress=progress)
+        res = track_source(
+            src, tracker, net, categories=categories, progress=progress, keep_embeddings=video
+        )
         if folder is None:
             folder = Path(out_dir())
         target = folder / f"{src.name}.txt"
         write_results(
             target, res.frames, res.ids, res.boxes_xywh, res.scores, res.classes, format=fmt
         )
+        if video:
+            from stcmot.render import embedding_plot, render_sequence
+
+            images = (
+                src.frames()
+                if _is_generator(src.frames)
+                else (src.frames(f) for f in range(1, src.num_frames + 1))
+            )
+            render_sequence(
+                images,
+                src.num_frames,
+                res.frames,
+                res.ids,
+                res.boxes_xywh,
+                folder / f"{src.name}.mp4",
+                folder / f"{src.name}_strip.png",
+            )
+            if res.embeddings is not None and len(res.embeddings):
+                embedding_plot(res.embeddings, res.ids, folder / f"{src.name}_embeddings.png")
         fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
         print(
             f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, {fps:.1f} frames/s -> {target}",
@@ -300,3 +328,27 @@ def run_tracking(
         )
         done.append(res)
     return done
+
+
+def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None):
+    """Track a data set with a network and score it; returns the evaluator's ``EvalResult``."""
+    import tempfile
+
+    from stcmot.data import load_sequences
+    from stcmot.data.pairs import read_image
+    from stcmot.eval import evaluate
+
+    seqs = load_sequences(gt_root, sequences=sequences)
+    sources = [
+        Source(s.name, s.num_frames, (lambda q: lambda f: read_image(q.frame_path(f)))(s))
+        for s in seqs
+    ]
+    with tempfile.TemporaryDirectory(prefix="stcmot-val-") as tmp:
+        import contextlib
+        import io
+
+        with contextlib.redirect_stderr(io.StringIO()):
+            run_tracking(
+                sources, tracker_spec, Path(tmp), net=net, categories=categories, progress=False
+            )
+        return evaluate(gt_root, tmp, protocol, sequences=[s.name for s in seqs])

@@ -30,6 +30,52 @@ def _resume_paths(resume: str | os.PathLike) -> tuple[Path, Path]:
     return run_dir, ckpt
 
 
+def _tracking_callback(cfg):
+    """A callback that tracks the validation sequences and logs val/MOTA and val/IDF1."""
+    import lightning as L
+
+    every = int(cfg.eval.track_every_n_epochs)
+    if every < 0 or not cfg.data.val:
+        return None
+    from stcmot.trackers import TRACKERS
+
+    if not TRACKERS.list():
+        return None
+
+    class TrackValidation(L.Callback):
+        def on_validation_epoch_end(self, trainer, module) -> None:
+            epoch, last = trainer.current_epoch, trainer.max_epochs - 1
+            due = epoch == last if every == 0 else (epoch + 1) % every == 0 or epoch == last
+            if trainer.sanity_checking or not due or not trainer.is_global_zero:
+                return
+            from omegaconf import OmegaConf
+
+            from stcmot.track import categories_of, track_and_evaluate
+
+            recipe = OmegaConf.to_container(cfg, resolve=True)
+            net = module.net
+            was_training = net.training
+            net.eval()
+            try:
+                result = track_and_evaluate(
+                    net,
+                    recipe["data"]["val"],
+                    recipe["tracker"],
+                    recipe["eval"]["protocol"],
+                    categories=categories_of(recipe),
+                    sequences=recipe["data"].get("val_sequences"),
+                )
+            finally:
+                net.train(was_training)
+            o = result.overall
+            values = {"val/MOTA": o.mota, "val/IDF1": o.idf1, "val/IDSW": float(o.idsw)}
+            module.log_dict(
+                {k: float(v) for k, v in values.items() if v is not None}, rank_zero_only=True
+            )
+
+    return TrackValidation()
+
+
 def make_trainer(cfg, run_dir: Path, **overrides: Any):
     """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``."""
     import lightning as L
@@ -42,13 +88,15 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
 
     cb = cfg.callbacks
     ck = cb.checkpoint
+    # a validation metric can only be monitored when there is a validation split
+    monitor = ck.monitor if (cfg.data.val and ck.monitor) else None
     callbacks = [
         ModelCheckpoint(
             dirpath=run_dir / "checkpoints",
-            monitor=ck.monitor,
+            monitor=monitor,
             mode=ck.mode,
             save_last=ck.save_last,
-            save_top_k=ck.save_top_k if ck.monitor else 1,
+            save_top_k=ck.save_top_k if monitor else 1,
             every_n_epochs=ck.every_n_epochs,
         )
     ]
@@ -79,6 +127,9 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
         logger = TensorBoardLogger(run_dir, name="logs")
     if logger and cb.lr_monitor:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
+    tracking = _tracking_callback(cfg)
+    if tracking is not None:
+        callbacks.append(tracking)
     kwargs = {
         **_container(cfg)["trainer"],
         "default_root_dir": str(run_dir),

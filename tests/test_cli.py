@@ -79,15 +79,13 @@ def test_list(capsys):
     assert code == 1 and "no samplers match" in err
 
 
-@pytest.mark.parametrize(
-    "argv",
-    [
-        ["export", "--ckpt", "c", "--out", "o"],
-    ],
-)
-def test_later_verbs_say_not_available(capsys, argv):
-    code, out, err = run(capsys, *argv)
-    assert code == 2 and "not available yet" in err and err.count("\n") == 1
+def test_export_errors_are_one_line(capsys, tmp_path):
+    code, _, err = run(
+        capsys, "export", "--ckpt", str(tmp_path / "none.ckpt"), "--out", str(tmp_path / "m.onnx")
+    )
+    assert code == 2 and "checkpoint not found" in err and err.count("\n") == 1
+    code, _, err = run(capsys, "export", "--ckpt", "c", "--out", "o", "--input-size", "608by1088")
+    assert code == 2 and "--input-size" in err
 
 
 def test_fit_checks_the_recipe_first(capsys):

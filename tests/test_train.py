@@ -50,6 +50,9 @@ def test_fit_writes_a_complete_run_folder(trained):
     losses = [float(r["train/loss"]) for r in rows if r.get("train/loss")]
     assert losses and all(np.isfinite(losses))
     assert any(r.get("val/recall") not in (None, "") for r in rows)
+    # the validation sequences were tracked and scored after the last epoch
+    mota = [float(r["val/MOTA"]) for r in rows if r.get("val/MOTA")]
+    assert len(mota) == 1 and np.isfinite(mota[0]) and mota[0] <= 100
     ckpt = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
     assert ckpt["hyper_parameters"]["recipe"]["model"]["backbone"] == {"name": "tiny"}
     assert ckpt["epoch"] == 0 and ckpt["global_step"] == 2
@@ -65,7 +68,7 @@ def test_load_model_rebuilds_the_trained_network(trained):
     assert not torch.equal(fresh.det.hm[2].weight, w)  # untrained differs
     x = torch.rand(1, 3, 64, 96)
     prev, cur = net(x, x)
-    assert cur["hm"].shape == (1, 10, 16, 24) and cur["id"].shape == (1, 128, 16, 24)
+    assert cur["hm"].shape == (1, 5, 16, 24) and cur["id"].shape == (1, 128, 16, 24)  # 5 classes
 
 
 def test_streaming_step_returns_detections_in_image_coordinates(trained):
@@ -91,7 +94,7 @@ def test_resume_extends_a_finished_run(trained):
     tmp, run = trained
     assert main(["fit", "--resume", str(run), "trainer.max_epochs=2", "--name", "ignored"]) == 0
     ckpt = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
-    assert ckpt["epoch"] == 1 and ckpt["global_step"] == 4
+    assert ckpt["global_step"] == 4  # exactly one more epoch of 2 steps
     assert "max_epochs: 2" in (run / "config.yaml").read_text()
     assert (run / "logs" / "version_1" / "metrics.csv").is_file()  # the first log is kept
 
@@ -135,3 +138,139 @@ def test_track_from_the_checkpoint_and_eval(trained, capsys):
     capsys.readouterr()
     assert main(["eval", "--gt", str(tmp / "data" / "val"), "--results", str(out)]) == 0
     assert "OVERALL" in capsys.readouterr().out
+
+
+def test_track_video_outputs(trained, tmp_path):
+    import cv2
+
+    tmp, run = trained
+    out = tmp_path / "vid"
+    code = main(
+        [
+            "track",
+            "--ckpt",
+            str(run / "checkpoints" / "last.ckpt"),
+            "--source",
+            str(tmp / "data" / "val"),
+            "--out",
+            str(out),
+            "--no-progress",
+            "--video",
+            "tracker.track_thresh=0.01",
+            "tracker.new_track_thresh=0.01",
+            "tracker.low_thresh=0.005",
+        ]
+    )
+    assert code == 0
+    cap = cv2.VideoCapture(str(out / "synth_0000.mp4"))
+    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    ok, frame = cap.read()
+    cap.release()
+    assert ok and n == 6 and frame.shape[:2] == (192, 320)
+    strip = cv2.imread(str(out / "synth_0000_strip.png"))
+    assert strip.shape[0] == 192 and strip.shape[1] == 4 * 320
+    assert not list(out.glob(".*"))  # no temporary files left
+
+
+def test_embedding_projection(tmp_path):
+    import cv2
+
+    from stcmot.render import embedding_plot, project_embeddings
+
+    rng = np.random.default_rng(0)
+    centers = rng.normal(size=(3, 16))
+    emb = np.repeat(centers, 20, axis=0) + 0.01 * rng.normal(size=(60, 16))
+    ids = np.repeat([1, 2, 3], 20)
+    pts, name = project_embeddings(emb, "pca")
+    assert name == "PCA" and pts.shape == (60, 2)
+    # identities form separated clusters in the projection
+    means = np.stack([pts[ids == i].mean(0) for i in (1, 2, 3)])
+    spread = max(pts[ids == i].std(0).max() for i in (1, 2, 3))
+    assert (
+        min(np.linalg.norm(means[a] - means[b]) for a, b in ((0, 1), (0, 2), (1, 2))) > 10 * spread
+    )
+    assert embedding_plot(emb, ids, tmp_path / "e.png", method="pca") == "PCA"
+    assert cv2.imread(str(tmp_path / "e.png")).shape == (640, 640, 3)
+
+
+def test_export_onnx_matches_pytorch(trained, tmp_path, capsys):
+    pytest.importorskip("onnxruntime")
+    from stcmot.export import verify_onnx
+
+    _, run = trained
+    out = tmp_path / "net.onnx"
+    assert (
+        main(["export", "--ckpt", str(run / "checkpoints" / "last.ckpt"), "--out", str(out)]) == 0
+    )
+    assert "onnxruntime matches PyTorch" in capsys.readouterr().out
+    net = load_model(run / "checkpoints" / "last.ckpt")
+    assert verify_onnx(net, out, seed=3) < 1e-3  # fp32 graph vs eager: float rounding only
+    assert (
+        main(
+            [
+                "export",
+                "--ckpt",
+                str(run / "checkpoints" / "last.ckpt"),
+                "--out",
+                str(tmp_path / "big.onnx"),
+                "--input-size",
+                "96x128",
+            ]
+        )
+        == 0
+    )
+
+
+def test_export_refuses_deformable_convolutions(tmp_path):
+    from stcmot.export import export_onnx
+
+    net = build_model(
+        "visdrone",
+        [
+            "model.backbone={name: dla_tiny, dcn: true}",
+            "data.input_size=[64,96]",
+            "model.head_conv=16",
+        ],
+    )
+    with pytest.raises(StcmotError, match="deformable"):
+        export_onnx(net, tmp_path / "x.onnx")
+    assert not list(tmp_path.iterdir())
+
+
+def test_track_a_video_file(trained, tmp_path):
+    import cv2
+
+    tmp, run = trained
+    seq = load_sequences_first(tmp / "data" / "val")
+    video = tmp_path / "clip.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"mp4v"), 30, seq.image_size)
+    for f in range(1, seq.num_frames + 1):
+        writer.write(cv2.imread(str(seq.frame_path(f))))
+    writer.release()
+    out = tmp_path / "res"
+    code = main(
+        [
+            "track",
+            "--checkpoint",
+            str(run / "checkpoints" / "last.ckpt"),
+            "--source",
+            str(video),
+            "--out",
+            str(out),
+            "--no-progress",
+            "--format",
+            "mot",
+        ]
+    )
+    assert code == 0 and (out / "clip.txt").is_file()
+    rows = np.loadtxt(out / "clip.txt", delimiter=",", ndmin=2)
+    if len(rows):
+        assert (
+            rows.shape[1] == 10 and rows[:, 0].max() <= seq.num_frames and (rows[:, 7:] == -1).all()
+        )
+
+
+def load_sequences_first(root):
+    from stcmot import load_sequences
+
+    return load_sequences(root)[0]

@@ -142,11 +142,14 @@ class STCMOTNet(nn.Module):
         h, w = image.shape[:2]
         boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
         boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
+        # boxes left with no area (a negative predicted size, or wholly in the padding) are not
+        # detections
+        valid = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
         return Detections(
-            boxes=boxes.astype(np.float32),
-            scores=out.scores[0][keep].float().cpu().numpy(),
-            classes=out.classes[0][keep].cpu().numpy().astype(np.int64),
-            embeddings=out.embeddings[0][keep].float().cpu().numpy(),
+            boxes=boxes[valid].astype(np.float32),
+            scores=out.scores[0][keep].float().cpu().numpy()[valid],
+            classes=out.classes[0][keep].cpu().numpy().astype(np.int64)[valid],
+            embeddings=out.embeddings[0][keep].float().cpu().numpy()[valid],
         )
 
 

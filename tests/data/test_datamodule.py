@@ -28,6 +28,8 @@ def _dm(root, *overrides):
             "data.synth=null",
             "data.input_size=[96,160]",
             "data.batch_size=3",
+            "data.classes=[1,2,3,4,5,6,7,8,9,10]",
+            "data.num_classes=10",
             *overrides,
         ],
     )

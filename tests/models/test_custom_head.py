@@ -23,10 +23,17 @@ class LightReID(nn.Module):
 def test_custom_head_from_a_recipe_trains():
     net = build_model(
         "visdrone",
-        ["model.backbone={name: tiny}", "model.heads.reid={name: light_reid_test}",
-         "model.reid_dim=128", "data.input_size=[64,96]", "model.head_conv=16"],
+        [
+            "model.backbone={name: tiny}",
+            "model.heads.reid={name: light_reid_test}",
+            "model.reid_dim=128",
+            "data.input_size=[64,96]",
+            "model.head_conv=16",
+        ],
     )
-    assert isinstance(net.reid, LightReID) and net.reid.proj.in_channels == net.backbone.out_channels
+    assert (
+        isinstance(net.reid, LightReID) and net.reid.proj.in_channels == net.backbone.out_channels
+    )
     x = torch.rand(2, 3, 64, 96)
     prev, cur = net(x, x)
     assert cur["id"].shape == (2, 128, 16, 24)

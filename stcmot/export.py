@@ -1,0 +1,124 @@
+"""``stcmot export``: the streaming network as ONNX, with the previous frame's state explicit.
+
+The graph takes one letterboxed frame and the previous frame's plain head outputs, and returns
+this frame's refined outputs plus its own plain outputs (the next call's state)::
+
+    inputs:  image (1, 3, H, W) float RGB in [0, 1]; prev_hm (1, C, H/4, W/4); prev_id (1, D, H/4, W/4)
+    outputs: hm, wh, reg, id (this frame, TEBM/TDRM applied); next_hm, next_id (the state)
+
+For the first frame of a video pass the frame's own plain outputs, or run the graph once with
+zeros and then again with its ``next_*`` outputs (what ``STCMOTNet.step`` does in PyTorch).
+Decoding (sigmoid, NMS, top-K) stays outside the graph.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from stcmot.errors import StcmotError
+
+INPUT_NAMES = ("image", "prev_hm", "prev_id")
+OUTPUT_NAMES = ("hm", "wh", "reg", "id", "next_hm", "next_id")
+
+
+class StreamingGraph(nn.Module):
+    """One streaming step of an :class:`~stcmot.models.network.STCMOTNet` as a pure function."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        self.net = net
+
+    def forward(self, image, prev_hm, prev_id):
+        fm = self.net.backbone(image)
+        plain = self.net.previous_outputs(fm)
+        cur = self.net.current_outputs(fm, {"hm": prev_hm, "id": prev_id})
+        return cur["hm"], cur["wh"], cur["reg"], cur["id"], plain["hm"], plain["id"]
+
+
+def example_inputs(net: nn.Module, input_size: tuple[int, int] | None = None):
+    """Zero inputs of the right shapes for ``net`` at ``input_size`` (default: the net's)."""
+    h, w = input_size or net.input_size
+    if h % 32 or w % 32:
+        raise StcmotError(
+            f"input size {h}x{w}: height and width must be multiples of 32", field="--input-size"
+        )
+    num_classes = net.det.hm[-1].out_channels
+    dim = net.reid.id[-1].out_channels if hasattr(net.reid, "id") else 128
+    image = torch.rand(1, 3, h, w)
+    return image, torch.zeros(1, num_classes, h // 4, w // 4), torch.zeros(1, dim, h // 4, w // 4)
+
+
+def _has_deform_conv(net: nn.Module) -> bool:
+    return any("Deform" in type(m).__name__ for m in net.modules())
+
+
+def export_onnx(
+    net: nn.Module, path: str | os.PathLike, *, input_size=None, opset: int = 18
+) -> Path:
+    """Export the streaming graph to ONNX (written to a temporary file, then renamed).
+
+    Raises:
+        StcmotError: the network has deformable convolutions (export a ``dcn: false`` backbone),
+            or the exporter packages are missing.
+    """
+    if _has_deform_conv(net):
+        raise StcmotError(
+            "the network has deformable convolutions, which ONNX export does not support here: "
+            "train or load a model with model.backbone.dcn=false (or a timm / tiny backbone)"
+        )
+    try:
+        import onnx  # noqa: F401
+    except ImportError:
+        raise StcmotError(
+            'ONNX export needs the onnx package: pip install -e ".[export]"'
+        ) from None
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    graph = StreamingGraph(net).eval()
+    inputs = example_inputs(net, input_size)
+    try:
+        with torch.no_grad():
+            torch.onnx.export(
+                graph,
+                inputs,
+                str(tmp),
+                input_names=list(INPUT_NAMES),
+                output_names=list(OUTPUT_NAMES),
+                opset_version=opset,
+                dynamo=False,
+            )
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def verify_onnx(
+    net: nn.Module, path: str | os.PathLike, *, input_size=None, seed: int = 0
+) -> float | None:
+    """Run the exported graph with onnxruntime on a random frame and a random state; return the
+    largest absolute difference to PyTorch over all outputs (None when onnxruntime is missing)."""
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        return None
+    gen = torch.Generator().manual_seed(seed)
+    image, hm, emb = example_inputs(net, input_size)
+    image = torch.rand(image.shape, generator=gen)
+    hm = torch.randn(hm.shape, generator=gen) - 2.0
+    emb = torch.randn(emb.shape, generator=gen)
+    with torch.no_grad():
+        expected = StreamingGraph(net).eval()(image, hm, emb)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = session.run(
+        list(OUTPUT_NAMES), {"image": image.numpy(), "prev_hm": hm.numpy(), "prev_id": emb.numpy()}
+    )
+    return max(
+        float((torch.from_numpy(g) - e).abs().max()) for g, e in zip(got, expected, strict=True)
+    )

@@ -1,0 +1,192 @@
+"""Pictures of tracking results: an MP4 with boxes, ids and short trails, a PNG strip of sample
+frames, and a 2-D projection of the tracked identities' embeddings (as the paper's Fig. 1)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable
+from pathlib import Path
+
+import numpy as np
+
+from stcmot._io import atomic_write_bytes
+
+
+def id_colors(ids: np.ndarray) -> np.ndarray:
+    """(N,) track ids -> (N, 3) uint8 BGR colours, stable per id (golden-ratio hues)."""
+    import cv2
+
+    hue = (np.asarray(ids, np.float64) * 0.618033988749895 % 1.0 * 179).astype(np.uint8)
+    hsv = np.stack([hue, np.full_like(hue, 220), np.full_like(hue, 255)], axis=-1)[
+        None
+    ]  # (1, N, 3)
+    return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)[0]
+
+
+def draw_frame(
+    image: np.ndarray,
+    boxes_xywh: np.ndarray,
+    ids: np.ndarray,
+    trails: dict[int, list],
+    trail_length: int = 20,
+) -> np.ndarray:
+    """A copy of ``image`` with each track's box, id and the last ``trail_length`` centres."""
+    import cv2
+
+    out = image.copy()
+    colors = id_colors(ids)
+    for (x, y, w, h), tid, c in zip(boxes_xywh, ids, colors, strict=True):
+        color = tuple(int(v) for v in c)
+        p1, p2 = (int(round(x)), int(round(y))), (int(round(x + w)), int(round(y + h)))
+        cv2.rectangle(out, p1, p2, color, 1, cv2.LINE_AA)
+        cv2.putText(
+            out,
+            str(int(tid)),
+            (p1[0], max(p1[1] - 2, 8)),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.35,
+            color,
+            1,
+            cv2.LINE_AA,
+        )
+        trail = trails.setdefault(int(tid), [])
+        trail.append((int(round(x + w / 2)), int(round(y + h / 2))))
+        del trail[:-trail_length]
+        if len(trail) > 1:
+            cv2.polylines(out, [np.array(trail, np.int32)], False, color, 1, cv2.LINE_AA)
+    return out
+
+
+def render_sequence(
+    images: Iterable[np.ndarray],
+    num_frames: int,
+    frames: np.ndarray,
+    ids: np.ndarray,
+    boxes_xywh: np.ndarray,
+    video_path: str | os.PathLike | None = None,
+    strip_path: str | os.PathLike | None = None,
+    *,
+    fps: float = 30.0,
+    strip_frames: int = 4,
+) -> None:
+    """Write an MP4 of a tracked sequence and/or a PNG strip of ``strip_frames`` sample frames.
+
+    ``images`` yields the sequence's BGR frames 1..num_frames in order.
+
+    Both files are written to a temporary name and renamed when complete.
+    """
+    import cv2
+
+    order = np.argsort(frames, kind="stable")
+    frames, ids, boxes_xywh = frames[order], ids[order], boxes_xywh[order]
+    starts = np.searchsorted(frames, np.arange(1, num_frames + 2))
+    samples = set(
+        np.linspace(1, num_frames, min(strip_frames, num_frames)).round().astype(int).tolist()
+    )
+    strip, trails, writer, tmp = [], {}, None, None
+    try:
+        for f, image in zip(range(1, num_frames + 1), images, strict=False):  # a video may end early
+            lo, hi = starts[f - 1], starts[f]
+            img = draw_frame(image, boxes_xywh[lo:hi], ids[lo:hi], trails)
+            if video_path is not None:
+                if writer is None:
+                    video_path = Path(video_path)
+                    video_path.parent.mkdir(parents=True, exist_ok=True)
+                    tmp = video_path.with_name(f".{video_path.stem}.tmp{video_path.suffix}")
+                    h, w = img.shape[:2]
+                    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+                writer.write(img)
+            if strip_path is not None and f in samples:
+                cv2.putText(
+                    img,
+                    f"frame {f}",
+                    (4, 14),
+                    cv2.FONT_HERSHEY_SIMPLEX,
+                    0.45,
+                    (255, 255, 255),
+                    1,
+                    cv2.LINE_AA,
+                )
+                strip.append(img)
+        if writer is not None:
+            writer.release()
+            writer = None
+            os.replace(tmp, video_path)
+    finally:
+        if writer is not None:
+            writer.release()
+        if tmp is not None and Path(tmp).exists():
+            Path(tmp).unlink()
+    if strip_path is not None and strip:
+        height = min(s.shape[0] for s in strip)
+        row = np.concatenate(
+            [cv2.resize(s, (int(s.shape[1] * height / s.shape[0]), height)) for s in strip], 1
+        )
+        ok, data = cv2.imencode(".png", row)
+        if ok:
+            atomic_write_bytes(strip_path, data.tobytes())
+
+
+def project_embeddings(embeddings: np.ndarray, method: str = "auto") -> tuple[np.ndarray, str]:
+    """(N, D) embeddings -> (N, 2) points: t-SNE when scikit-learn is installed and asked
+    (``auto`` uses it for up to 5000 points), PCA otherwise."""
+    x = np.asarray(embeddings, np.float64)
+    if method in ("auto", "tsne") and len(x) > 3:
+        try:
+            from sklearn.manifold import TSNE
+
+            if method == "tsne" or len(x) <= 5000:
+                perplexity = float(min(30, max(2, (len(x) - 1) // 3)))
+                return TSNE(2, perplexity=perplexity, init="pca", random_state=0).fit_transform(
+                    x
+                ), "t-SNE"
+        except ImportError:
+            if method == "tsne":
+                raise
+    x = x - x.mean(0)
+    if len(x) < 2:
+        return np.zeros((len(x), 2)), "PCA"
+    _, _, vt = np.linalg.svd(x, full_matrices=False)
+    return x @ vt[:2].T, "PCA"
+
+
+def embedding_plot(
+    embeddings: np.ndarray,
+    ids: np.ndarray,
+    path: str | os.PathLike,
+    *,
+    method: str = "auto",
+    size: int = 640,
+    max_ids: int = 30,
+) -> str:
+    """A PNG scatter of the embeddings of the ``max_ids`` longest tracks, one colour per id.
+
+    Returns the projection used (``PCA`` or ``t-SNE``).
+    """
+    import cv2
+
+    ids = np.asarray(ids)
+    uniq, counts = np.unique(ids, return_counts=True)
+    keep_ids = uniq[np.argsort(-counts)[:max_ids]]
+    keep = np.isin(ids, keep_ids)
+    pts, name = project_embeddings(embeddings[keep], method)
+    canvas = np.full((size, size, 3), 255, np.uint8)
+    if len(pts):
+        lo, hi = pts.min(0), pts.max(0)
+        xy = ((pts - lo) / np.maximum(hi - lo, 1e-9) * (size - 40) + 20).astype(np.int32)
+        for (x, y), c in zip(xy, id_colors(ids[keep]), strict=True):
+            cv2.circle(canvas, (int(x), int(y)), 3, tuple(int(v) for v in c), -1, cv2.LINE_AA)
+    cv2.putText(
+        canvas,
+        f"{name} of ReID embeddings, {len(keep_ids)} identities",
+        (10, 16),
+        cv2.FONT_HERSHEY_SIMPLEX,
+        0.45,
+        (0, 0, 0),
+        1,
+        cv2.LINE_AA,
+    )
+    ok, data = cv2.imencode(".png", canvas)
+    if ok:
+        atomic_write_bytes(path, data.tobytes())
+    return name
