@@ -285,13 +285,9 @@ def cmd_list(args) -> int:
 
 
 def cmd_print_recipe(args) -> int:
-    from stcmot._registry import all_registries
     from stcmot.config import load_recipe, recipe_to_yaml
 
-    # Check the specs of every kind that has plugins (kinds filled by later issues are skipped
-    # while their registry is still empty).
-    kinds = [k for k, reg in all_registries().items() if reg.list()]
-    cfg = load_recipe(args.recipe, args.overrides, plugins=kinds)
+    cfg = load_recipe(args.recipe, args.overrides, plugins=None)  # every plugin spec checked too
     sys.stdout.write(recipe_to_yaml(cfg))
     return 0
 

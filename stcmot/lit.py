@@ -70,13 +70,16 @@ class STCMOTModule(L.LightningModule):
         recipe: the resolved recipe as a plain mapping (stored in every checkpoint, so that
             :func:`stcmot.load_model` rebuilds the network through the registries).
         num_ids: identities per class of the training split (sizes the ReID classifiers).
+        net: the recipe's network when already built (default: built here).
     """
 
-    def __init__(self, recipe: Mapping[str, Any], num_ids: list[int]) -> None:
+    def __init__(self, recipe: Mapping[str, Any], num_ids: list[int], net=None) -> None:
         super().__init__()
         self.save_hyperparameters({"recipe": dict(recipe), "num_ids": list(num_ids)})
         model = recipe["model"]
-        self.net = build_network(model, recipe["data"]["input_size"])
+        # ``net``: an already-built network of this recipe (fit builds it first, so that a bad
+        # model section fails before any data work)
+        self.net = net if net is not None else build_network(model, recipe["data"]["input_size"])
         self.loss = STCMOTLoss(num_ids, int(model["reid_dim"]), **dict(model.get("loss") or {}))
         self.optim_cfg = dict(recipe["optim"])
         self.val_threshold = 0.4  # official high-score band

@@ -85,7 +85,9 @@ def render_sequence(
     )
     strip, trails, writer, tmp = [], {}, None, None
     try:
-        for f, image in zip(range(1, num_frames + 1), images, strict=False):  # a video may end early
+        for f, image in zip(
+            range(1, num_frames + 1), images, strict=False
+        ):  # a video may end early
             lo, hi = starts[f - 1], starts[f]
             img = draw_frame(image, boxes_xywh[lo:hi], ids[lo:hi], trails)
             if video_path is not None:

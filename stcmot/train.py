@@ -181,10 +181,14 @@ def fit(
     if cfg is None:
         raise StcmotError("fit needs a recipe (--recipe) or a run to resume (--resume)")
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+    from stcmot.models.network import build_network
+
+    recipe = _container(cfg)
+    net = build_network(recipe["model"], recipe["data"]["input_size"])  # model errors first
     dm = PairDataModule(cfg.data, seed=int(cfg.seed))
     dm.prepare_data()
     dm.setup("fit")
-    module = STCMOTModule(_container(cfg), dm.num_ids)
+    module = STCMOTModule(recipe, dm.num_ids, net=net)
     if init:
         from stcmot.models.api import read_training_checkpoint
 

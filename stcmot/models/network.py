@@ -153,6 +153,17 @@ class STCMOTNet(nn.Module):
         )
 
 
+def _build_at(key: str, registry, spec, **kwargs):
+    """Build a plugin; a user error inside it names the recipe key (``model.heads.tebm.variant``)."""
+    try:
+        return registry.build(spec, **kwargs)
+    except StcmotError as exc:
+        if exc.file is not None:
+            raise
+        field = key if not exc.field else f"{key}.{exc.field}"
+        raise type(exc)(exc.message, field=field) from None
+
+
 def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet:
     """The network from a recipe's ``model`` section, through the registries.
 
@@ -162,7 +173,7 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
     from stcmot.backbones import BACKBONES
     from stcmot.heads import HEADS
 
-    backbone = BACKBONES.build(model["backbone"])
+    backbone = _build_at("model.backbone", BACKBONES, model["backbone"])
     heads = dict(model.get("heads") or {})
     for required in ("det", "reid"):
         if not heads.get(required):
@@ -175,7 +186,11 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
         "dim": int(model["reid_dim"]),
         "head_conv": int(model["head_conv"]),
     }
-    built = {k: HEADS.build(v, offer=offer) for k, v in heads.items() if v is not None}
+    built = {
+        k: _build_at(f"model.heads.{k}", HEADS, v, offer=offer)
+        for k, v in heads.items()
+        if v is not None
+    }
     unknown = set(built) - {"det", "reid", "tebm", "tdrm"}
     if unknown:
         raise StcmotError(
