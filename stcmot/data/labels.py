@@ -14,25 +14,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from stcmot.data import uavdt, visdrone
 from stcmot.data.sequence import Annotations, Sequence
 from stcmot.errors import StcmotError
 
-VISDRONE_CATEGORIES = {
-    0: "ignored-region",
-    1: "pedestrian",
-    2: "people",
-    3: "bicycle",
-    4: "car",
-    5: "van",
-    6: "truck",
-    7: "tricycle",
-    8: "awning-tricycle",
-    9: "bus",
-    10: "motor",
-    11: "others",
-}
-VISDRONE_EVALUATED = (1, 4, 5, 6, 9)  # Task 4b classes
-UAVDT_CATEGORIES = {1: "car", 2: "truck", 3: "bus"}
+# Names of the data sets' categories live with their readers.
+VISDRONE_CATEGORIES = visdrone.CATEGORIES
+UAVDT_CATEGORIES = uavdt.CATEGORIES
 
 
 @dataclass(frozen=True)
