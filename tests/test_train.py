@@ -30,6 +30,7 @@ def _args(tmp_path, *extra):
         "trainer.limit_train_batches=2",
         "trainer.limit_val_batches=1",
         "trainer.log_every_n_steps=1",
+        "trainer.check_val_every_n_epoch=1",
         "callbacks.progress_bar=none",
         f"run.root={tmp_path}/runs",
         *extra,
