@@ -261,6 +261,9 @@ def test_track_a_video_file(trained, tmp_path):
             "--no-progress",
             "--format",
             "mot",
+            "tracker.track_thresh=0.01",
+            "tracker.new_track_thresh=0.01",
+            "tracker.low_thresh=0.005",
         ]
     )
     assert code == 0 and (out / "clip.txt").is_file()
