@@ -95,6 +95,7 @@ class OptimSection:
     lr_steps: list[int] = field(default_factory=lambda: [20])
     lr_gamma: float = 0.1
     warmup_epochs: int = 0
+    nonfinite: Literal["stop", "skip"] = "stop"  # a NaN/inf loss stops the run or skips the batch
 
 
 @dataclass

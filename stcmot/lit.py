@@ -97,9 +97,19 @@ class STCMOTModule(L.LightningModule):
         loss, terms, _ = self._step(batch, with_id=True)
         if not torch.isfinite(loss):
             bad = [k for k, v in terms.items() if not torch.isfinite(v)]
+            where = f"epoch {self.current_epoch} step {self.global_step} (terms: {', '.join(bad) or 'loss'})"
+            if self.optim_cfg.get("nonfinite", "stop") == "skip":
+                import warnings
+
+                warnings.warn(
+                    f"non-finite loss at {where}: batch skipped (optim.nonfinite=skip)",
+                    stacklevel=2,
+                )
+                self.log("train/skipped_batches", 1.0, reduce_fx="sum", batch_size=1)
+                return None  # Lightning skips the optimizer step
             raise StcmotError(
-                f"non-finite loss at epoch {self.current_epoch} step {self.global_step} "
-                f"(terms: {', '.join(bad) or 'loss'}); lower optim.lr or check the data"
+                f"non-finite loss at {where}; lower optim.lr or check the data, "
+                "or set optim.nonfinite=skip to skip such batches"
             )
         b = batch["cur"]["image"].shape[0]
         self.log_dict({f"train/{k}": v for k, v in terms.items()}, batch_size=b)

@@ -278,3 +278,41 @@ def load_sequences_first(root):
     from stcmot import load_sequences
 
     return load_sequences(root)[0]
+
+
+def test_nonfinite_loss_stops_or_skips(tmp_path):
+    from omegaconf import OmegaConf
+
+    from stcmot.config import load_recipe
+    from stcmot.lit import STCMOTModule
+
+    def module(policy):
+        cfg = load_recipe(
+            "synthetic",
+            [
+                "model.backbone={name: tiny}",
+                "model.head_conv=16",
+                "data.input_size=[64,96]",
+                f"optim.nonfinite={policy}",
+            ],
+        )
+        return STCMOTModule(OmegaConf.to_container(cfg), [3, 3, 3, 3, 3])
+
+    k = 8
+    frame = {
+        "image": torch.full((2, 3, 64, 96), float("nan")),  # a corrupt batch
+        "hm": torch.zeros(2, 5, 16, 24),
+        "wh": torch.ones(2, k, 2),
+        "reg": torch.zeros(2, k, 2),
+        "ind": torch.zeros(2, k, dtype=torch.long),
+        "mask": torch.zeros(2, k, dtype=torch.uint8),
+        "ids": torch.full((2, k), -1),
+        "cls": torch.zeros(2, k, dtype=torch.long),
+        "ignore": torch.zeros(2, 16, 24),
+    }
+    frame["hm"][:, 0, 3, 3] = 1.0
+    batch = {"prev": frame, "cur": frame}
+    with pytest.raises(StcmotError, match="non-finite loss at epoch 0 step 0"):
+        module("stop").training_step(batch, 0)
+    with pytest.warns(UserWarning, match="batch skipped"):
+        assert module("skip").training_step(batch, 0) is None
