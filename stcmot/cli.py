@@ -121,10 +121,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 # -- verbs -------------------------------------------------------------------------------------
-def _not_available(verb: str, issue: str) -> int:
-    raise StcmotError(f"`stcmot {verb}` is not available yet: {issue}")
-
-
 def cmd_fit(args) -> int:
     from stcmot import train
     from stcmot.config import TRAINING_PLUGINS, load_recipe

@@ -491,9 +491,7 @@ def load_recipe(
         loaded.origins[key] = (f"{_CLI} ({text})", None)
         for sub in _dotted_keys(value, key + "."):
             loaded.origins[sub] = (f"{_CLI} ({text})", None)
-    origins = dict(loaded.origins)
     loaded.tree = _merge(loaded.tree, over_tree)
-    loaded.origins = origins
 
     try:
         resolved = OmegaConf.to_container(OmegaConf.create(loaded.tree), resolve=True)

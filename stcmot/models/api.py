@@ -3,23 +3,10 @@
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 from stcmot.errors import StcmotError
-
-
-def _recipe(recipe: Any):
-    from stcmot.config import TRAINING_PLUGINS, load_recipe
-
-    if isinstance(recipe, (str, os.PathLike)):
-        return load_recipe(recipe, plugins=TRAINING_PLUGINS, check_trainer=False)
-    return (
-        load_recipe(recipe, plugins=TRAINING_PLUGINS, check_trainer=False)
-        if isinstance(recipe, Mapping)
-        else recipe
-    )
 
 
 def build_model(recipe: Any, overrides=()):
@@ -32,12 +19,8 @@ def build_model(recipe: Any, overrides=()):
     from stcmot.config import TRAINING_PLUGINS, load_recipe
     from stcmot.models.network import build_network
 
-    cfg = (
-        load_recipe(recipe, overrides, plugins=TRAINING_PLUGINS, check_trainer=False)
-        if overrides
-        else _recipe(recipe)
-    )
-    data = OmegaConf.to_container(cfg, resolve=True) if not isinstance(cfg, dict) else cfg
+    cfg = load_recipe(recipe, overrides, plugins=TRAINING_PLUGINS, check_trainer=False)
+    data = OmegaConf.to_container(cfg, resolve=True)
     return build_network(data["model"], data["data"]["input_size"])
 
 
