@@ -6,6 +6,7 @@ M0101). Prints frames/s and boxes/s of ``update`` alone (input made beforehand, 
 
 from __future__ import annotations
 
+import argparse
 import sys
 import time
 from pathlib import Path
@@ -40,4 +41,12 @@ def main(root: str = str(REPO.parent / "shared" / "data" / "uavdt"), seq: str = 
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    default_root = str(REPO.parent / "shared" / "data" / "uavdt")
+    parser.add_argument("root", nargs="?", default=default_root, help="folder holding GT/")
+    parser.add_argument("seq", nargs="?", default="M0101", help="sequence (M0101)")
+    args = parser.parse_args()
+    if not (Path(args.root) / "GT").is_dir():
+        print(f"UAVDT ground truth not found at {args.root} (no GT/ folder): nothing to benchmark.")
+    else:
+        main(args.root, args.seq)

@@ -35,7 +35,7 @@ class StreamingGraph(nn.Module):
     def forward(self, image, prev_hm, prev_id):
         fm = self.net.backbone(image)
         plain = self.net.previous_outputs(fm)
-        cur = self.net.current_outputs(fm, {"hm": prev_hm, "id": prev_id})
+        cur = self.net.current_outputs(fm, {"hm": prev_hm, "id": prev_id}, plain)
         return cur["hm"], cur["wh"], cur["reg"], cur["id"], plain["hm"], plain["id"]
 
 

@@ -66,9 +66,18 @@ class STCMOTNet(nn.Module):
         """Frame t-1: only the heatmap and the ReID map (official: no wh/reg for t-1)."""
         return {"hm": self.det.heatmap(fm), "id": self.reid(fm)}
 
-    def current_outputs(self, fm: Tensor, prev: Mapping[str, Tensor]) -> dict[str, Tensor]:
-        """Frame t: all heads, with TEBM and TDRM applied (official detach points, §1.7)."""
-        cur_id = self.reid(fm)  # (B, D, h, w)
+    def current_outputs(
+        self,
+        fm: Tensor,
+        prev: Mapping[str, Tensor],
+        plain: Mapping[str, Tensor] | None = None,
+    ) -> dict[str, Tensor]:
+        """Frame t: all heads, with TEBM and TDRM applied (official detach points, §1.7).
+
+        ``plain``: :meth:`previous_outputs` of this same ``fm`` when already computed
+        (streaming), so the ReID head and the plain heatmap are not run twice.
+        """
+        cur_id = self.reid(fm) if plain is None else plain["id"]  # (B, D, h, w)
         if self.tebm is not None:
             cur_id = self.tebm(prev["id"].detach(), cur_id)
         if self.tdrm is not None:
@@ -79,7 +88,7 @@ class STCMOTNet(nn.Module):
                 else self.det.heatmap(refined)
             )
         else:
-            hm = self.det.heatmap(fm)
+            hm = self.det.heatmap(fm) if plain is None else plain["hm"]
         return {"hm": hm, "wh": self.det.wh(fm), "reg": self.det.reg(fm), "id": cur_id}
 
     def forward(self, prev_images: Tensor, cur_images: Tensor) -> tuple[dict, dict]:
@@ -130,7 +139,7 @@ class STCMOTNet(nn.Module):
         x = torch.from_numpy(to_tensor_layout(boxed))[None].to(device)  # (1, 3, H, W)
         fm = self.backbone(x)
         plain = self.previous_outputs(fm)
-        cur = self.current_outputs(fm, plain if self._prev is None else self._prev)
+        cur = self.current_outputs(fm, plain if self._prev is None else self._prev, plain)
         self._prev = plain
         out = decode(cur["hm"], cur["wh"], cur["reg"], cur["id"], top_k=self.top_k)
         keep = out.scores[0] >= self.score_threshold

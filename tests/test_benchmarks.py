@@ -1,0 +1,157 @@
+"""Smoke tests of benchmarks/{model,data,eval}.py: each runs at its tiniest setting in a
+subprocess and prints its tables with the documented columns (docs/benchmarks.md)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+BENCH = REPO / "benchmarks"
+TINY_MODEL = [
+    "--override",
+    "model.backbone={name: tiny}",
+    "--override",
+    "model.head_conv=16",
+    "--sizes",
+    "64x96",
+    "--repeats",
+    "1",
+    "--iters",
+    "1",
+    "--warmup",
+    "1",
+    "--train-size",
+    "64x96",
+    "--threads",
+    "1",
+]
+
+
+def run(script: str, *args: str, timeout: float = 300) -> str:
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / script), *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=REPO,
+        env=env,
+    )
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return proc.stdout
+
+
+def columns(out: str, title: str) -> list[str]:
+    """The header cells of the table printed under ``title``."""
+    lines = out.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(title))
+    return [c.strip() for c in lines[start + 1].strip("|").split("|")]
+
+
+def rows(out: str, title: str) -> list[list[str]]:
+    lines = out.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(title))
+    body = []
+    for line in lines[start + 3 :]:
+        if not line.startswith("|"):
+            break
+        body.append([c.strip() for c in line.strip("|").split("|")])
+    return body
+
+
+@pytest.mark.parametrize("script", ["model.py", "data.py", "eval.py", "trackers.py"])
+def test_help(script):
+    assert "usage:" in run(script, "--help", timeout=60)
+
+
+def test_data_tiny():
+    out = run(
+        "data.py",
+        "--frame-sizes",
+        "320x192",
+        "--frames",
+        "3",
+        "--items",
+        "2",
+        "--repeats",
+        "1",
+        "--input-size",
+        "96x160",
+    )
+    title = "## FramePairDataset[i] at 96x160"
+    assert columns(out, title) == ["data", "frame WxH", "split", "pairs/s", "ms/pair"]
+    assert [r[2] for r in rows(out, title)] == ["train", "val"]
+    assert columns(out, "## Stages per pair")[2:] == [
+        "decode ms",
+        "augment ms",
+        "targets ms",
+        "tensors ms",
+        "sum ms",
+    ]
+    reduced = "## Reduced-size decode"
+    assert "targets identical" in columns(out, reduced)
+    assert {r[6] for r in rows(out, reduced)} == {"yes"}  # boxes / r give the same targets
+
+
+def test_model_tiny():
+    out = run("model.py", *TINY_MODEL, "--no-memory")
+    title = "## Inference, batch 1"
+    assert columns(out, title) == [
+        "input",
+        "mode",
+        "ms/frame",
+        "min ms",
+        "frames/s",
+        "peak mem MB",
+        "x two-pass",
+        "x fairmot",
+    ]
+    assert [r[1] for r in rows(out, title)] == ["stream", "two-pass", "fairmot"]
+    assert "stream / two-pass =" in out and "TEBM+TDRM overhead over FairMOT" in out
+    train = "## Training step"
+    assert columns(out, train) == [
+        "input",
+        "pairs/step",
+        "backbone",
+        "ms/step",
+        "pairs/s",
+        "speed vs batched",
+    ]
+    assert len(rows(out, train)) == 2
+
+
+@pytest.mark.slow  # three memory subprocesses, the profile and channels-last: about a minute
+def test_model_tiny_memory_profile_options():
+    out = run("model.py", *TINY_MODEL, "--profile", "--channels-last", "--no-train")
+    mem = [float(r[5]) for r in rows(out, "## Inference, batch 1")]
+    assert all(m >= 0 for m in mem)
+    parts = [r[0] for r in rows(out, "## Profile of one streaming frame at 64x96")]
+    assert {"backbone (body + neck)", "TEBM", "TDRM MAX-CSAM", "stream (whole frame)"} <= set(parts)
+    assert "channels_last" in {r[2] for r in rows(out, "## Options")}
+
+
+def test_eval_without_ground_truth_says_so(tmp_path):
+    out = run("eval.py", "--gt", str(tmp_path), timeout=60)
+    assert "UAVDT ground truth not found" in out
+
+
+@pytest.mark.integration
+def test_eval_tiny(uavdt_root):
+    pytest.importorskip("trackeval")
+    out = run("eval.py", "--gt", str(uavdt_root), "--sequences", "M0207", "--repeats", "1")
+    title = "## End to end from the text files"
+    assert columns(out, title) == [
+        "evaluator",
+        "seconds",
+        "k GT boxes/s",
+        "x faster than TrackEval",
+    ]
+    assert len(rows(out, title)) == 3
+    counts = rows(out, "## Counts, all sequences")
+    assert [r[0] for r in counts][:3] == ["TP / CLR_TP", "FN / CLR_FN", "FP / CLR_FP"]
+    assert "semantics agree (TP FN FP MT PT ML IDTP IDFP IDFN): identical" in out
