@@ -34,6 +34,9 @@ class AugmentSection:
     scale: list[float] = field(default_factory=lambda: [0.5, 1.2])
     shear: float = 2.0
     flip: float = 0.5
+    # [h, w]: train on random windows of the augmented input (same scale, fewer pixels per
+    # step); multiples of 32, inside data.input_size. null: the whole input
+    crop: list[int] | None = None
 
 
 @dataclass

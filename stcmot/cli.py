@@ -8,7 +8,9 @@ return 2; ``--debug`` shows the traceback instead.
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -167,6 +169,12 @@ def cmd_track(args) -> int:
         raise StcmotError(
             "stcmot track: --source needs a trained model (--ckpt); without one use --detections"
         )
+    # the inputs first (cheap, and the usual mistakes), then the model
+    sources = (
+        track.model_sources(args.source)
+        if args.source
+        else track.detection_sources(args.detections)
+    )
     net = None
     if args.ckpt:
         from stcmot.models import load_model
@@ -195,11 +203,6 @@ def cmd_track(args) -> int:
         made.append(Path(args.out) if args.out else start_run(cfg, "track", args.name) / "results")
         return made[0]
 
-    sources = (
-        track.model_sources(args.source)
-        if args.source
-        else track.detection_sources(args.detections)
-    )
     categories = track.categories_of(recipe) if net is not None else None
     track.run_tracking(
         sources,
@@ -319,8 +322,22 @@ _VERBS = {
 }
 
 
+def _show_warning(default, message, category, filename, lineno, file=None, line=None):
+    """stcmot's own warnings as one ``stcmot: warning: ...`` line; others as Python shows them."""
+    if not category.__module__.startswith("stcmot"):
+        return default(message, category, filename, lineno, file, line)
+    text = " ".join(str(message).split())
+    print(f"stcmot: warning: {text}", file=sys.stderr if file is None else file)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 2 user error, 130 interrupted)."""
+    with warnings.catch_warnings():
+        warnings.showwarning = functools.partial(_show_warning, warnings.showwarning)
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv
     try:

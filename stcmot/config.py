@@ -219,16 +219,36 @@ class _Loaded:
 
     def add(self, data: dict, source: str, lines: Mapping[str, int]) -> None:
         self.tree = _merge(self.tree, data)
-        for key in _dotted_keys(data):
-            self.origins[key] = (source, lines.get(key))
+        for key, value in _dotted_items(data):
+            self.set(key, (source, lines.get(key)), replaces=not isinstance(value, dict))
+
+    def set(self, key: str, origin: tuple[str, int | None], replaces: bool = True) -> None:
+        """``key`` was set by ``origin``; a value that ``replaces`` (not a mapping, which
+        merges) also replaces what earlier sources set below ``key``."""
+        if replaces and key in self.origins:
+            stale = [k for k in self.origins if k.startswith(key + ".")]
+            for k in stale:
+                del self.origins[k]
+        self.origins[key] = origin
 
     def where(self, key: str) -> tuple[str | None, int | None]:
         parts = key.split(".")
         for i in range(len(parts), 0, -1):
             got = self.origins.get(".".join(parts[:i]))
+            if got and got[0] == "defaults" and self.files:
+                # a value no file sets (a required one): the user's recipe should set it
+                return (str(self.files[-1]), None)
             if got:
                 return got
         return (str(self.files[-1]) if self.files else None, None)
+
+
+def _dotted_items(data: Any, prefix: str = "") -> Iterable[tuple[str, Any]]:
+    if isinstance(data, dict):
+        for k, v in data.items():
+            key = f"{prefix}{k}"
+            yield key, v
+            yield from _dotted_items(v, key + ".")
 
 
 def _dotted_keys(data: Any, prefix: str = "") -> Iterable[str]:
@@ -239,11 +259,15 @@ def _dotted_keys(data: Any, prefix: str = "") -> Iterable[str]:
             yield from _dotted_keys(v, key + ".")
 
 
-def _load_file(path: Path, loaded: _Loaded, stack: tuple[Path, ...]) -> None:
+def _load_file(
+    path: Path, loaded: _Loaded, stack: tuple[Path, ...], base_line: int | None = None
+) -> None:
     real = path.resolve()
     if real in stack:
         cycle = " -> ".join(str(p) for p in (*stack, real))
-        raise RecipeError(f"cycle in base recipes: {cycle}", file=stack[-1], field="base")
+        raise RecipeError(
+            f"cycle in base recipes: {cycle}", file=stack[-1], line=base_line, field="base"
+        )
     data, lines = _read_yaml(path)
     bases = data.pop("base", None)
     if bases is not None:
@@ -263,7 +287,7 @@ def _load_file(path: Path, loaded: _Loaded, stack: tuple[Path, ...]) -> None:
                 raise RecipeError(
                     exc.message, file=path, line=lines.get("base"), field="base"
                 ) from None
-            _load_file(base_path, loaded, (*stack, real))
+            _load_file(base_path, loaded, (*stack, real), lines.get("base"))
     loaded.files.append(path)
     loaded.add(data, str(path), lines)
 
@@ -372,6 +396,17 @@ def _check_semantics(tree: dict, loaded: _Loaded) -> None:
             f"expected [height, width], both positive multiples of 32, got {size}",
             "data.input_size",
         )
+    crop = data["augment"]["crop"]
+    if crop is not None and (
+        len(crop) != 2
+        or any(s <= 0 or s % 32 for s in crop)
+        or any(c > s for c, s in zip(crop, size, strict=True))
+    ):
+        fail(
+            f"expected [height, width], positive multiples of 32 and at most data.input_size "
+            f"{list(size)}, got {list(crop)}",
+            "data.augment.crop",
+        )
     if len(data["classes"]) != data["num_classes"]:
         fail(
             f"data.classes lists {len(data['classes'])} classes but data.num_classes is {data['num_classes']}",
@@ -435,7 +470,7 @@ def check_plugins(
             regs[kind].check(spec)
         except RegistryError as exc:
             file, line = (
-                loaded.where(key if exc.field is None else f"{key}.{exc.field}")
+                loaded.where(f"{key}.name" if exc.field is None else f"{key}.{exc.field}")
                 if loaded
                 else (None, None)
             )
@@ -488,7 +523,13 @@ def load_recipe(
     over_tree: dict = {}
     for key, value, text in parse_overrides(overrides):
         _set_dotted(over_tree, key, value, text)
-        loaded.origins[key] = (f"{_CLI} ({text})", None)
+        loaded.set(key, (f"{_CLI} ({text})", None), replaces=not isinstance(value, dict))
+        parts, node = key.split("."), loaded.tree
+        for i, part in enumerate(parts[:-1]):  # the override turns a value into a section
+            node = node.get(part) if isinstance(node, dict) else None
+            if node is not None and not isinstance(node, dict):
+                loaded.origins[".".join(parts[: i + 1])] = (f"{_CLI} ({text})", None)
+                break
         for sub in _dotted_keys(value, key + "."):
             loaded.origins[sub] = (f"{_CLI} ({text})", None)
     loaded.tree = _merge(loaded.tree, over_tree)

@@ -41,7 +41,8 @@ class Detections:
         )
         classes = a[:, 5].astype(np.int64) if a.shape[1] > 5 else np.zeros(len(a), np.int64)
         emb = None if embeddings is None else np.asarray(embeddings, np.float32).reshape(len(a), -1)
-        return cls(a[:, :4].astype(np.float32), a[:, 4].astype(np.float32), classes, emb)
+        with np.errstate(over="ignore"):  # beyond float32: inf, which the trackers drop
+            return cls(a[:, :4].astype(np.float32), a[:, 4].astype(np.float32), classes, emb)
 
     def as_array(self) -> np.ndarray:
         """(N, 6) float32 ``x1, y1, x2, y2, score, class``."""

@@ -51,6 +51,11 @@ class DataError(StcmotError):
     """A data set file (annotations, images, detections) is invalid or missing."""
 
 
+class DataWarning(UserWarning):
+    """Data that is accepted, as the official toolkits accept it, but is probably a mistake
+    (an empty annotation file, ...). The CLI shows it as one ``stcmot: warning:`` line."""
+
+
 class RegistryError(StcmotError, KeyError):
     """An unknown or duplicate plugin name."""
 

@@ -9,6 +9,7 @@ sequences that are done.
 from __future__ import annotations
 
 import os
+import re
 import sys
 import time
 from collections.abc import Iterator
@@ -33,25 +34,46 @@ class Source:
     num_frames: int
     frames: Any = None  # callable f -> BGR image, or an iterator for videos
     detections: dict[int, np.ndarray] = field(default_factory=dict)  # f -> (n, 6) rows
+    path: Path | None = None  # the video file, image folder or detection file
 
 
 # -- sources -----------------------------------------------------------------------------------
+def _natural_key(path: Path) -> list:
+    """``frame2.jpg`` before ``frame10.jpg``: digit runs compare as numbers."""
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
+
+
 def _image_folder(folder: Path) -> Source:
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    files = sorted(
+        (p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()),
+        key=_natural_key,
+    )
     if not files:
         raise DataError("no images in folder", file=folder)
-    from stcmot.data.pairs import read_image
+    from stcmot.data._images import read_image, read_image_size
+    from stcmot.data.sequence import check_frame_size
 
-    return Source(folder.name, len(files), lambda f: read_image(files[f - 1]))
+    size = read_image_size(files[0])  # the first frame's header: a bad one fails before any work
+
+    def frame(f: int) -> np.ndarray:
+        image = read_image(files[f - 1])
+        check_frame_size(image, size, files[f - 1], folder.name)
+        return image
+
+    return Source(folder.name, len(files), frame, path=folder)
 
 
 def _video(path: Path) -> Source:
+    # FFmpeg's own log lines ("moov atom not found") would come on top of our one-line error;
+    # read once, when OpenCV first starts FFmpeg. OPENCV_FFMPEG_LOGLEVEL=24 shows its warnings.
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     import cv2
 
     cap = cv2.VideoCapture(str(path))
     if not cap.isOpened():
         raise DataError("cannot open video (unreadable or unsupported codec)", file=path)
     count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    decodable = cap.read()[0]  # the first frame, so that a broken stream fails before any work
     cap.release()
 
     def frames() -> Iterator[np.ndarray]:
@@ -70,7 +92,11 @@ def _video(path: Path) -> Source:
         count = sum(1 for _ in frames())
     if count == 0:
         raise DataError("video has no frames", file=path)
-    return Source(path.stem, count, frames)
+    if not decodable:
+        raise DataError("video has no decodable frames", file=path)
+    # The count is a header estimate (variable frame rate, edit lists): tracking reads until
+    # the decoder stops, and the time stamps are never used (frame rate is only metadata).
+    return Source(path.stem, count, frames, path=path)
 
 
 def model_sources(source: str | os.PathLike) -> list[Source]:
@@ -87,14 +113,10 @@ def model_sources(source: str | os.PathLike) -> list[Source]:
     if any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir()):
         return [_image_folder(path)]
     from stcmot.data import load_sequences
-    from stcmot.data.pairs import read_image
 
-    out = []
-    for seq in load_sequences(path):
-        out.append(
-            Source(seq.name, seq.num_frames, (lambda s: lambda f: read_image(s.frame_path(f)))(seq))
-        )
-    return out
+    return [
+        Source(seq.name, seq.num_frames, seq.read_frame, path=path) for seq in load_sequences(path)
+    ]
 
 
 def _read_det_file(path: Path) -> tuple[dict[int, np.ndarray], int]:
@@ -149,7 +171,7 @@ def detection_sources(detections: str | os.PathLike) -> list[Source]:
 
             info = read_seqinfo(seqinfo)
             last = max(last, int(info.seq_length or 0))
-        out.append(Source(name, last, None, dets))
+        out.append(Source(name, last, None, dets, path=file))
     return out
 
 
@@ -185,12 +207,15 @@ def track_source(
     frame_iter = src.frames() if _is_generator(src.frames) else None  # videos are read in order
     bar = _progress(src, progress)
     start = time.perf_counter()
-    for f in range(1, src.num_frames + 1):
+    f = 0
+    # every frame 1..num_frames; a video until its decoder stops (its count is an estimate)
+    while frame_iter is not None or f < src.num_frames:
         image = None
         if net is not None or src.frames is not None:
-            image = next(frame_iter, None) if frame_iter is not None else src.frames(f)
+            image = next(frame_iter, None) if frame_iter is not None else src.frames(f + 1)
             if image is None:
-                break  # the video ended earlier than its header said
+                break  # the video ended
+        f += 1
         if net is not None:
             dets = net.step(image)
         else:
@@ -209,6 +234,8 @@ def track_source(
     seconds = time.perf_counter() - start
     if bar is not None:
         bar.close()
+    if f == 0 and frame_iter is not None:
+        raise DataError("video has no decodable frames", file=src.path)
     r = np.concatenate(rows) if rows else np.zeros((0, 9))
     cls = r[:, 7].astype(np.int64)
     if categories is not None and len(cls):
@@ -225,7 +252,7 @@ def track_source(
         xywh,
         r[:, 6],
         cls,
-        src.num_frames,
+        f,
         seconds,
         np.concatenate(embs) if embs else None,
     )
@@ -312,7 +339,7 @@ def run_tracking(
             )
             render_sequence(
                 images,
-                src.num_frames,
+                res.num_frames,
                 res.frames,
                 res.ids,
                 res.boxes_xywh,
@@ -335,14 +362,10 @@ def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories,
     import tempfile
 
     from stcmot.data import load_sequences
-    from stcmot.data.pairs import read_image
     from stcmot.eval import evaluate
 
     seqs = load_sequences(gt_root, sequences=sequences)
-    sources = [
-        Source(s.name, s.num_frames, (lambda q: lambda f: read_image(q.frame_path(f)))(s))
-        for s in seqs
-    ]
+    sources = [Source(s.name, s.num_frames, s.read_frame, path=Path(gt_root)) for s in seqs]
     with tempfile.TemporaryDirectory(prefix="stcmot-val-") as tmp:
         import contextlib
         import io

@@ -76,6 +76,49 @@ def _tracking_callback(cfg):
     return TrackValidation()
 
 
+def atomic_checkpoint_io():
+    """Lightning's ``TorchCheckpointIO``, writing each checkpoint to a temporary file in its
+    own folder and renaming it into place: a kill mid-write never leaves a corrupt
+    ``last.ckpt`` (Lightning's own writes go through the system temp folder and a move, which
+    is a copy across file systems)."""
+    import torch
+    from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
+
+    from stcmot._io import atomic_write
+
+    class AtomicCheckpointIO(TorchCheckpointIO):
+        def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
+            if storage_options is not None:
+                raise TypeError("AtomicCheckpointIO.save_checkpoint takes no storage_options")
+            with atomic_write(path, "wb") as fh:
+                torch.save(checkpoint, fh)
+
+    return AtomicCheckpointIO()
+
+
+def save_last_callback(path: Path):
+    """A callback writing ``path`` (``last.ckpt``) at the end of every training epoch.
+
+    Lightning's ``ModelCheckpoint(save_last=True)`` writes ``last.ckpt`` only when it saves a
+    top-k checkpoint, which with ``check_val_every_n_epoch > 1`` (or no validation split)
+    can be never before the run ends: a killed run then has nothing to resume from.
+    """
+    from lightning.pytorch.callbacks import Checkpoint
+
+    class SaveLast(Checkpoint):  # a Checkpoint: Lightning runs it after the other callbacks
+        def on_train_epoch_end(self, trainer, pl_module) -> None:
+            if not trainer.sanity_checking and not trainer.fast_dev_run:
+                trainer.save_checkpoint(path)
+
+    return SaveLast()
+
+
+def _is_checkpoint_io(plugin) -> bool:
+    from lightning.fabric.plugins.io.checkpoint_io import CheckpointIO
+
+    return isinstance(plugin, CheckpointIO)
+
+
 def make_trainer(cfg, run_dir: Path, **overrides: Any):
     """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``."""
     import lightning as L
@@ -95,11 +138,13 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
             dirpath=run_dir / "checkpoints",
             monitor=monitor,
             mode=ck.mode,
-            save_last=ck.save_last,
+            save_last=False,  # SaveLast below: after every epoch, validated or not
             save_top_k=ck.save_top_k if monitor else 1,
             every_n_epochs=ck.every_n_epochs,
         )
     ]
+    if ck.save_last:
+        callbacks.append(save_last_callback(run_dir / "checkpoints" / "last.ckpt"))
     if cb.progress_bar == "rich":
         callbacks.append(RichProgressBar())
     elif cb.progress_bar == "tqdm":
@@ -130,8 +175,14 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
     tracking = _tracking_callback(cfg)
     if tracking is not None:
         callbacks.append(tracking)
+    trainer_cfg = _container(cfg)["trainer"]
+    plugins = trainer_cfg.pop("plugins", None) or []
+    plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
+    if not any(_is_checkpoint_io(p) for p in plugins):
+        plugins.append(atomic_checkpoint_io())
     kwargs = {
-        **_container(cfg)["trainer"],
+        **trainer_cfg,
+        "plugins": plugins,
         "default_root_dir": str(run_dir),
         "callbacks": callbacks,
         "logger": logger,

@@ -152,6 +152,9 @@ def test_bad_override_syntax_and_bad_yaml(tmp_path):
 def test_semantic_checks():
     assert "multiples of 32" in _error("visdrone", ["data.input_size=[600,1088]"]).message
     assert "num_classes" in _error("visdrone", ["data.num_classes=3"]).message
+    err = _error("visdrone", ["data.augment.crop=[640,320]"])
+    assert err.field == "data.augment.crop" and "at most data.input_size [608, 1088]" in err.message
+    assert "multiples of 32" in _error("visdrone", ["data.augment.crop=[100,320]"]).message
 
 
 def test_unknown_recipe_lists_close_matches():

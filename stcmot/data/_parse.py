@@ -10,6 +10,7 @@ from __future__ import annotations
 import difflib
 import io
 import re
+import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from stcmot.data.sequence import Annotations
-from stcmot.errors import DataError
+from stcmot.errors import DataError, DataWarning
 
 __all__ = [
     "Table",
@@ -27,6 +28,7 @@ __all__ = [
     "check_allowed",
     "check_unique",
     "check_frame_range",
+    "warn_if_empty",
     "to_annotations",
     "select_sequences",
 ]
@@ -260,7 +262,7 @@ def check_boxes(table: Table, *, frame: str = "frame", track_id: str | None = "i
     finite = np.isfinite(table.values)
     if not finite.all():
         i, j = (int(x) for x in np.argwhere(~finite)[0])
-        raise table.error(i, table.columns[j], f"not a finite number: {table.values[i, j]!r}")
+        raise table.error(i, table.columns[j], f"not a finite number: {float(table.values[i, j])}")
     check_integer(table, [frame] + ([track_id] if track_id else []))
     f = table.col(frame)
     _first(table, f < 1, frame, lambda x: f"frame numbers start at 1, got {_fmt(x)}")
@@ -315,6 +317,22 @@ def check_frame_range(
         frame,
         lambda x: f"frame {_fmt(x)} is past the end of sequence {sequence} ({num_frames} frames)",
     )
+
+
+def warn_if_empty(table: Table, sequence: str) -> None:
+    """A :class:`~stcmot.errors.DataWarning` for a ground-truth file without a single row.
+
+    The official toolkits read such a file as a sequence without objects, and so do the
+    readers; it is more often a failed download or export than a truly empty video.
+    """
+    if len(table) == 0:
+        warnings.warn(
+            DataWarning(
+                f"{table.path}: empty annotation file: sequence {sequence} is read as having "
+                "no objects"
+            ),
+            stacklevel=3,
+        )
 
 
 def max_frame(*tables: Table | None, frame: str = "frame") -> int:

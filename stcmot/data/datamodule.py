@@ -11,7 +11,7 @@ from torch.utils.data import DataLoader
 
 from stcmot.data import SAMPLERS, load_sequences
 from stcmot.data.labels import ClassMap, LabelledSequence, label_sequences
-from stcmot.data.pairs import FramePairDataset, augment_config
+from stcmot.data.pairs import EpochShuffle, FramePairDataset, augment_config
 from stcmot.errors import DataError
 
 
@@ -118,10 +118,20 @@ class PairDataModule(L.LightningDataModule):
             if train
             else (self.cfg.get("val_batch_size") or self.cfg["batch_size"])
         )
+        sampler = None
+        if train:
+            trainer = getattr(self, "trainer", None)
+            sampler = EpochShuffle(
+                self.datasets[split],
+                num_replicas=trainer.world_size if trainer is not None else 1,
+                rank=trainer.global_rank if trainer is not None else 0,
+                shuffle=True,
+                seed=self.seed,
+            )
         return DataLoader(
             self.datasets[split],
             batch_size=int(batch),
-            shuffle=train,
+            sampler=sampler,
             drop_last=train and len(self.datasets[split]) > int(batch),
             num_workers=workers,
             persistent_workers=workers > 0,

@@ -18,6 +18,7 @@ from stcmot.data._parse import (
     read_table,
     select_sequences,
     to_annotations,
+    warn_if_empty,
 )
 from stcmot.data.sequence import Sequence
 from stcmot.errors import DataError
@@ -191,6 +192,7 @@ def _read_one(folder: Path, require_images: bool) -> Sequence:
         raise DataError(f"sequence {name}: no annotation file", file=gt_path)
 
     gt = read_table(gt_path, GT_COLUMNS, min_columns=6)
+    warn_if_empty(gt, name)
     if gt.num_columns >= len(MOT15_COLUMNS):
         gt = dataclasses.replace(gt, columns=MOT15_COLUMNS + gt.columns[len(MOT15_COLUMNS) :])
     check_boxes(gt)

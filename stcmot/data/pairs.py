@@ -13,39 +13,21 @@ from dataclasses import asdict
 import numpy as np
 import torch
 from torch.utils.data import Dataset
+from torch.utils.data.distributed import DistributedSampler
 
 from stcmot.data.labels import LabelledSequence
 from stcmot.data.samplers import PairSampler
 from stcmot.data.targets import FrameTargets, build_targets
-from stcmot.data.transforms import AugmentConfig, AugmentedFrame, augment_pair, to_tensor_layout
+from stcmot.data.transforms import (
+    AugmentConfig,
+    AugmentedFrame,
+    augment_pair,
+    output_size,
+    to_tensor_layout,
+)
 from stcmot.errors import DataError
 
 FRAME_KEYS = ("image", "hm", "wh", "reg", "ind", "mask", "ids", "cls", "ignore")
-
-
-def read_image(path) -> np.ndarray:
-    """A frame as (H, W, 3) uint8 BGR; grey-scale and RGBA images are converted.
-
-    Raises:
-        DataError: the file is missing, empty or not a decodable image.
-    """
-    import cv2
-
-    data = np.fromfile(str(path), dtype=np.uint8) if _exists(path) else None
-    if data is None:
-        raise DataError("image file is missing", file=path)
-    if data.size == 0:
-        raise DataError("image file is empty (0 bytes)", file=path)
-    image = cv2.imdecode(data, cv2.IMREAD_COLOR)
-    if image is None:
-        raise DataError("cannot decode image (corrupt or not an image)", file=path)
-    return image
-
-
-def _exists(path) -> bool:
-    import os
-
-    return os.path.isfile(path)
 
 
 class FramePairDataset(Dataset):
@@ -95,16 +77,14 @@ class FramePairDataset(Dataset):
         seq_idx = np.repeat(np.arange(len(lengths)), lengths)
         starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
         self.index = np.stack([seq_idx, np.arange(lengths.sum()) - starts + 1], axis=1)
-        self._draws = 0
 
     def __len__(self) -> int:
         return int(self.index.shape[0])
 
-    def _rng(self, item: int) -> np.random.Generator:
-        # torch seeds every worker differently each epoch (from the seeded main process), and
-        # the per-copy counter separates repeated draws of one item within a process.
-        self._draws += 1
-        return np.random.default_rng([self.seed, torch.initial_seed() % (2**63), item, self._draws])
+    def _rng(self, item: int, epoch: int = 0) -> np.random.Generator:
+        # A pure function of (seed, epoch, item): the same draws in any worker, after a resume
+        # and on any rank, so an interrupted run replays its epoch exactly.
+        return np.random.default_rng([self.seed, epoch, item])
 
     def pair_frames(self, item: int, rng: np.random.Generator) -> tuple[int, int, int]:
         """(sequence index, previous frame, current frame) of an item."""
@@ -113,12 +93,15 @@ class FramePairDataset(Dataset):
         p = int(self.sampler.previous(np.array([t]), n, rng)[0])
         return s, p, t
 
-    def __getitem__(self, item: int) -> dict:
-        rng = self._rng(item)
+    def __getitem__(self, index: int | tuple[int, int]) -> dict:
+        """Item ``index``, or ``(item, epoch)`` as :class:`EpochShuffle` yields (a new draw of
+        the pair gap and the augmentation every epoch)."""
+        item, epoch = (int(index[0]), int(index[1])) if isinstance(index, tuple) else (index, 0)
+        rng = self._rng(item, epoch)
         s, p, t = self.pair_frames(item, rng)
         ls = self.sequences[s]
-        img_t = read_image(ls.sequence.frame_path(t))
-        img_p = img_t if p == t else read_image(ls.sequence.frame_path(p))
+        img_t = ls.sequence.read_frame(t)  # checked: decodable, not truncated, one frame size
+        img_p = img_t if p == t else ls.sequence.read_frame(p)
         (bp, cp, ip), (bt, ct, it) = ls.frame_objects(p), ls.frame_objects(t)
         pair = augment_pair(
             (img_p, img_t),
@@ -146,7 +129,7 @@ class FramePairDataset(Dataset):
             ids[frame.keep],
             frame.ignore,
             num_classes=self.num_classes,
-            input_size=self.input_size,
+            input_size=output_size(self.augment, self.input_size),
             max_objects=self.max_objects,
         )
 
@@ -162,6 +145,7 @@ def _frame_dict(frame: AugmentedFrame, targets: FrameTargets) -> dict[str, torch
 def augment_config(section, *, train: bool) -> AugmentConfig:
     """An :class:`AugmentConfig` from a recipe's ``data.augment`` section."""
     hsv = None if section.get("hsv") is None else tuple(float(v) for v in section["hsv"])
+    crop = None if section.get("crop") is None else tuple(int(v) for v in section["crop"])
     return AugmentConfig(
         hsv=hsv,
         degrees=float(section["degrees"]),
@@ -171,4 +155,20 @@ def augment_config(section, *, train: bool) -> AugmentConfig:
         flip=float(section["flip"]),
         pair_consistent=bool(section["pair_consistent"]),
         enabled=bool(section["enabled"]) and train,
+        crop=crop,
     )
+
+
+class EpochShuffle(DistributedSampler):
+    """Shuffled training order that is a pure function of ``(seed, epoch)``; yields
+    ``(item, epoch)`` so that each item's random draws are too.
+
+    A :class:`~torch.utils.data.distributed.DistributedSampler` (Lightning calls
+    ``set_epoch`` on it and leaves it in place under DDP): each of ``num_replicas`` ranks gets
+    its share. A resumed run therefore sees the same pairs, augmented the same way, as an
+    uninterrupted one.
+    """
+
+    def __iter__(self):
+        epoch = int(self.epoch)
+        return ((int(i), epoch) for i in super().__iter__())

@@ -156,3 +156,32 @@ class Sequence:
         if not 1 <= frame <= len(self.frame_paths):
             raise IndexError(f"{self.name}: frame {frame} outside 1..{len(self.frame_paths)}")
         return self.frame_paths[frame - 1]
+
+    def read_frame(self, frame: int) -> np.ndarray:
+        """The image of a 1-based frame as (H, W, 3) uint8 BGR (grey-scale and RGBA converted).
+
+        Raises:
+            DataError: the file is missing, empty, truncated or not an image, or its size is
+                not ``image_size`` (the first frame's): a sequence has one frame size.
+        """
+        from stcmot.data._images import read_image
+
+        path = self.frame_path(frame)
+        image = read_image(path)
+        check_frame_size(image, self.image_size, path, self.name)
+        return image
+
+
+def check_frame_size(
+    image: np.ndarray, size: tuple[int, int] | None, path: Path, sequence: str
+) -> None:
+    """Raise :class:`~stcmot.errors.DataError` when ``image`` is not ``size`` ``(w, h)``."""
+    if size is None or (image.shape[1], image.shape[0]) == tuple(size):
+        return
+    from stcmot.errors import DataError
+
+    raise DataError(
+        f"sequence {sequence}: frame is {image.shape[1]}x{image.shape[0]} but the sequence's "
+        f"first frame is {size[0]}x{size[1]}; every frame of a sequence must have the same size",
+        file=path,
+    )

@@ -128,6 +128,10 @@ class AugmentConfig:
         antialias: downscale with ``cv2.INTER_AREA`` to the letterbox size before the warp
             (two OpenCV calls instead of one; closer to the official area resize and to what
             :func:`letterbox` feeds at inference). Default False: one bilinear warp.
+        crop: ``(h, w)`` or None. Train on a random window of this size cut from the
+            augmented input (one window for both frames of a pair): objects keep the scale
+            they have at the full input size, and a step costs the window's pixels only.
+            Validation and inference see the whole input. None: the whole input.
     """
 
     hsv: tuple[float, float] | None = (0.5, 1.5)
@@ -142,6 +146,7 @@ class AugmentConfig:
     pair_consistent: bool = True
     enabled: bool = True
     antialias: bool = False
+    crop: tuple[int, int] | None = None
 
 
 @dataclass(frozen=True)
@@ -156,6 +161,8 @@ class AugmentParams:
         translate: ``(dx, dy)`` shift in input pixels.
         shear: ``(x, y)`` shear angles in degrees.
         flip: horizontal flip.
+        crop: ``(x0, y0)`` top-left corner of the training window in input pixels (whole
+            pixels; (0, 0) without ``AugmentConfig.crop``).
     """
 
     saturation: float = 1.0
@@ -165,6 +172,7 @@ class AugmentParams:
     translate: tuple[float, float] = (0.0, 0.0)
     shear: tuple[float, float] = (0.0, 0.0)
     flip: bool = False
+    crop: tuple[int, int] = (0, 0)
 
     @property
     def is_identity(self) -> bool:
@@ -174,7 +182,10 @@ class AugmentParams:
 def sample_params(
     config: AugmentConfig, input_size: tuple[int, int], rng: np.random.Generator
 ) -> AugmentParams:
-    """Draw one set of augmentation parameters (always 9 uniforms from ``rng``, fixed order).
+    """Draw one set of augmentation parameters.
+
+    Always 9 uniforms from ``rng`` in a fixed order, then 2 more for the window corner when
+    ``config.crop`` is set.
 
     Args:
         config: the ranges; ``enabled=False`` gives the identity without touching ``rng``.
@@ -195,6 +206,11 @@ def sample_params(
         saturation = lo + (hi - lo) * u[0]
         value = lo + (hi - lo) * u[1]
     lo_s, hi_s = config.scale
+    crop = (0, 0)
+    if config.crop is not None:
+        ch, cw = check_crop(config.crop, input_size)
+        v = rng.random(2)
+        crop = (int(v[0] * (w - cw + 1)), int(v[1] * (h - ch + 1)))
     return AugmentParams(
         saturation=float(saturation),
         value=float(value),
@@ -206,7 +222,30 @@ def sample_params(
         ),
         shear=(float((2 * u[6] - 1) * config.shear), float((2 * u[7] - 1) * config.shear)),
         flip=bool(u[8] < config.flip),
+        crop=crop,
     )
+
+
+def check_crop(crop, input_size: tuple[int, int]) -> tuple[int, int]:
+    """``(h, w)`` of a training window, checked to fit inside ``input_size``.
+
+    Raises:
+        ValueError: not two positive integers, or larger than the input.
+    """
+    if len(crop) != 2 or any(int(v) != v or v <= 0 for v in crop):
+        raise ValueError(f"crop must be two positive integers (h, w), got {list(crop)}")
+    ch, cw = (int(v) for v in crop)
+    h, w = input_size
+    if ch > h or cw > w:
+        raise ValueError(f"crop {[ch, cw]} is larger than the input size {[h, w]}")
+    return ch, cw
+
+
+def output_size(config: AugmentConfig, input_size: tuple[int, int]) -> tuple[int, int]:
+    """``(h, w)`` of the images :func:`augment_pair` returns: the crop window in training."""
+    if config.enabled and config.crop is not None:
+        return check_crop(config.crop, input_size)
+    return int(input_size[0]), int(input_size[1])
 
 
 def random_matrix(params: AugmentParams, input_size: tuple[int, int]) -> np.ndarray:
@@ -241,7 +280,8 @@ class AugmentedFrame:
     """One frame after augmentation.
 
     Attributes:
-        image: (h, w, 3) uint8 BGR, the network input size.
+        image: (h, w, 3) uint8 BGR, the network input size (the crop window's in training
+            with ``AugmentConfig.crop``).
         boxes: (M', 4) float32 xyxy in input pixels: the surviving boxes, in input order.
         keep: (M,) bool over the input boxes; ``boxes`` are the transformed ``input[keep]``
             (subset classes and ids with it).
@@ -287,7 +327,7 @@ def augment_pair(
 ) -> AugmentedPair:
     """Letterbox and augment frames t-1 and t to the network input size.
 
-    With ``config.pair_consistent`` one draw (colour factors, affine, flip) is used for both
+    With ``config.pair_consistent`` one draw (colour factors, affine, flip, crop window) is used for both
     frames, so the object motion between t-1 and t is what the video shows; otherwise each
     frame gets its own draw (official). The shared draw is applied in input pixels after each
     frame's own letterbox, so frames of different sizes are allowed.
@@ -351,6 +391,7 @@ def augment_frame(
     boxes = _as_boxes(boxes, "boxes")
     ignore = _as_boxes(np.zeros((0, 4)) if ignore is None else ignore, "ignore")
     h, w = (int(v) for v in input_size)
+    out_h, out_w = output_size(config, (h, w))
     src_h, src_w = image.shape[:2]
     if not config.enabled:
         params = AugmentParams()
@@ -359,14 +400,16 @@ def augment_frame(
     boxes = np.clip(boxes, 0, [src_w, src_h, src_w, src_h])
     ignore = np.clip(ignore, 0, [src_w, src_h, src_w, src_h])
 
-    if params.is_identity:
+    if params.is_identity and (out_h, out_w) == (h, w):
         out, lb = letterbox(image, (h, w))  # exact copy of the official val/test letterbox
         matrix = lb
         filters = config if config.enabled else None
         new_boxes, keep = _warp_boxes(boxes, matrix, (h, w), shrink=1.0, config=filters)
     else:
         lb = letterbox_matrix((src_w, src_h), (w, h))
-        matrix = (random_matrix(params, (h, w)) @ np.vstack([lb, [0, 0, 1]]))[:2]  # (2, 3)
+        matrix = random_matrix(params, (h, w)) @ np.vstack([lb, [0, 0, 1]])
+        x0, y0 = params.crop
+        matrix = (np.array([[1, 0, -x0], [0, 1, -y0], [0, 0, 1.0]]) @ matrix)[:2]  # (2, 3)
         # The value jitter also scales the border; pre-compensate so the padding stays grey.
         border = (
             BORDER_VALUE if params.value == 1.0 else min(255, round(BORDER_VALUE / params.value))
@@ -379,7 +422,7 @@ def augment_frame(
         out = cv2.warpAffine(
             src,
             _pixel_centre_matrix(src_matrix),
-            (w, h),
+            (out_w, out_h),
             flags=cv2.INTER_LINEAR,
             borderMode=cv2.BORDER_CONSTANT,
             borderValue=(border,) * 3,
@@ -389,9 +432,9 @@ def augment_frame(
         # Official: shrink the enclosing box of the rotated corners by sqrt(max(|sin|, |cos|)).
         a = math.radians(params.angle)
         shrink = math.sqrt(max(abs(math.sin(a)), abs(math.cos(a))))
-        new_boxes, keep = _warp_boxes(boxes, matrix, (h, w), shrink=shrink, config=config)
+        new_boxes, keep = _warp_boxes(boxes, matrix, (out_h, out_w), shrink=shrink, config=config)
 
-    new_ignore, ignore_keep = _warp_boxes(ignore, matrix, (h, w), shrink=1.0, config=None)
+    new_ignore, ignore_keep = _warp_boxes(ignore, matrix, (out_h, out_w), shrink=1.0, config=None)
     return AugmentedFrame(
         image=out,
         boxes=new_boxes,

@@ -18,6 +18,7 @@ from stcmot.data._parse import (
     read_table,
     select_sequences,
     to_annotations,
+    warn_if_empty,
 )
 from stcmot.data.sequence import Annotations, Sequence
 from stcmot.errors import DataError
@@ -120,6 +121,7 @@ def _read_one(
         size = read_image_size(frames[0])
 
     gt = read_table(gt_path, GT_COLUMNS, min_columns=6)
+    warn_if_empty(gt, name)
     check_boxes(gt)
     check_unique(gt)
 

@@ -16,6 +16,7 @@ from stcmot.data._parse import (
     read_table,
     select_sequences,
     to_annotations,
+    warn_if_empty,
 )
 from stcmot.data.sequence import Sequence
 from stcmot.errors import DataError
@@ -117,6 +118,7 @@ def _read_one(
         size = read_image_size(frames[0])
 
     table = read_table(ann_path, COLUMNS)
+    warn_if_empty(table, name)
     check_boxes(table)
     check_integer(table, ("truncation",))
     check_allowed(table, "category", CATEGORIES)

@@ -17,7 +17,7 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-from stcmot.errors import DataError, StcmotError
+from stcmot.errors import DataError, DataWarning, StcmotError
 from stcmot.eval.clear import ClearCounts, clear_mot, matching_pairs
 from stcmot.eval.identity import IdentityCounts, identity
 from stcmot.eval.protocols import (
@@ -238,18 +238,26 @@ def evaluate(
 
     from stcmot.data import load_sequences
 
-    gt_root = Path(gt_root)
-    seqs = load_sequences(
-        gt_root,
-        gt_format if gt_format is not None else _GT_FORMAT[protocol],
-        sequences=None if sequences is None else list(sequences),
-        require_images=False,
-    )
     notes: list[str] = []
 
     def warn(message: str) -> None:
         notes.append(message)
         warnings.warn(message, UserWarning, stacklevel=3)
+
+    gt_root = Path(gt_root)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", DataWarning)
+        seqs = load_sequences(
+            gt_root,
+            gt_format if gt_format is not None else _GT_FORMAT[protocol],
+            sequences=None if sequences is None else list(sequences),
+            require_images=False,
+        )
+    for w in caught:  # the readers' warnings (an empty GT file) go to the report too
+        if issubclass(w.category, DataWarning):
+            warn(str(w.message))
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
 
     names = {s.name for s in seqs}
     if sequences is None:

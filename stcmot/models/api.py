@@ -35,11 +35,15 @@ def read_training_checkpoint(path: str | os.PathLike) -> dict:
     path = Path(path)
     if not path.is_file():
         raise StcmotError("checkpoint not found", file=path)
+    if path.stat().st_size == 0:
+        raise StcmotError("cannot read checkpoint: the file is empty (0 bytes)", file=path)
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # truncated, corrupt or not a torch file
         raise StcmotError(
-            f"cannot read checkpoint ({type(exc).__name__}: {exc})", file=path
+            f"cannot read checkpoint: truncated, corrupt or not a torch file "
+            f"({type(exc).__name__}: {_first_sentence(exc)})",
+            file=path,
         ) from None
     hp = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
     if not isinstance(hp, dict) or "recipe" not in hp or "state_dict" not in ckpt:
@@ -59,19 +63,30 @@ def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool
         device: where to put it.
         eval: switch to eval mode (inference).
     """
+    from stcmot.backbones._weights import load_state_dict_report
     from stcmot.models.network import build_network
 
     ckpt = read_training_checkpoint(checkpoint)
     recipe = ckpt["hyper_parameters"]["recipe"]
     net = build_network(recipe["model"], recipe["data"]["input_size"])
     state = {k[len("net.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
-    missing, unexpected = net.load_state_dict(state, strict=False)
-    if missing or unexpected:
+    # never raises: a shape mismatch is reported with the other mismatches, not as a traceback
+    report = load_state_dict_report(net, state)
+    if not report.ok:
         raise StcmotError(
-            f"checkpoint does not match its recipe's network: {len(missing)} missing, "
-            f"{len(unexpected)} unexpected keys (first: {(missing or unexpected)[0]})",
+            f"checkpoint does not match the network of its recipe (another architecture?): "
+            f"{report.summary(limit=3)}",
             file=checkpoint,
         )
     net.recipe = recipe
     net.to(device)
     return net.eval() if eval else net
+
+
+def _first_sentence(exc: BaseException, limit: int = 160) -> str:
+    """The exception text on one line, cut after its first sentence when long (torch's read
+    errors go on with advice)."""
+    text = " ".join(str(exc).split())
+    if len(text) > limit and ". " in text:
+        text = text[: text.index(". ") + 1]
+    return text

@@ -88,19 +88,25 @@ def as_detections(detections) -> tuple[Detections, np.ndarray]:
         ``(dets, index)``: the valid detections (boxes float32, scores float32, classes int64)
         and ``index`` (K,) int64, their rows in the input.
 
-    Rows with a NaN or infinite value, or a non-positive width or height (``x2 <= x1`` or
-    ``y2 <= y1``), are dropped with an :class:`InvalidDetectionsWarning`; a wrongly shaped
-    input raises :class:`~stcmot.errors.StcmotError`.
+    This is the one place the trackers' input policy lives: rows with a NaN or infinite value
+    (box, score, class or embedding; also values beyond float32, which become infinite), or a
+    non-positive width or height (``x2 <= x1`` or ``y2 <= y1``), are dropped with an
+    :class:`InvalidDetectionsWarning`; a wrongly shaped input raises
+    :class:`~stcmot.errors.StcmotError`. Boxes outside the image are kept: a tracker does not
+    know the image size.
     """
     if isinstance(detections, Detections):
         dets = detections
         n = len(dets)
-        boxes = (
-            np.asarray(dets.boxes, np.float32).reshape(-1, 4) if n else np.zeros((0, 4), np.float32)
-        )
-        scores = np.asarray(dets.scores, np.float32).reshape(-1)
-        classes = np.asarray(dets.classes).reshape(-1).astype(np.int64)
-        emb = None if dets.embeddings is None else np.asarray(dets.embeddings, np.float32)
+        with np.errstate(over="ignore", invalid="ignore"):  # too large for float32: inf, dropped
+            boxes = (
+                np.asarray(dets.boxes, np.float32).reshape(-1, 4)
+                if n
+                else np.zeros((0, 4), np.float32)
+            )
+            scores = np.asarray(dets.scores, np.float32).reshape(-1)
+            classes = np.asarray(dets.classes).reshape(-1).astype(np.int64)
+            emb = None if dets.embeddings is None else np.asarray(dets.embeddings, np.float32)
         if boxes.shape[0] != n or scores.shape[0] != n or classes.shape[0] != n:
             raise StcmotError(
                 f"Detections arrays disagree: boxes {np.shape(dets.boxes)}, scores "
@@ -122,10 +128,12 @@ def as_detections(detections) -> tuple[Detections, np.ndarray]:
                 "detections must be a Detections or an (N, 6) array x1, y1, x2, y2, score, class "
                 f"(or (N, 5) without class), got shape {arr.shape}"
             )
-        finite = np.isfinite(arr).all(1)
+        # finite, and within float32 (the trackers' dtype; larger values would become inf)
+        finite = (np.abs(arr) <= np.finfo(np.float32).max).all(1)  # NaN compares False
         safe = np.where(finite[:, None], arr, 0.0)  # no NaN cast to int
         dets = Detections.from_array(safe)
     b = dets.boxes
+    finite &= np.isfinite(b).all(1) & np.isfinite(dets.scores)
     valid = finite & (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
     index = np.flatnonzero(valid).astype(np.int64)
     if len(index) < len(valid):

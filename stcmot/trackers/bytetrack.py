@@ -165,10 +165,19 @@ class ByteTrack(Tracker):
 
     # -- Tracker hooks ------------------------------------------------------------------------
     def _validate(self, dets: Detections) -> None:
-        if self.mode == "reid" and len(dets) and dets.embeddings is None:
+        if self.mode != "reid" or not len(dets):
+            return
+        if dets.embeddings is None:
             raise StcmotError(
                 "bytetrack mode='reid' needs detection embeddings (Detections.embeddings); "
                 "pass Detections with embeddings or use mode='iou'"
+            )
+        dim = dets.embeddings.shape[1]
+        held = {p["feat"].shape[1] for p in self._pools.values() if len(p)}
+        if held - {dim}:
+            raise StcmotError(
+                f"bytetrack mode='reid': embeddings of size {dim}, but the tracks hold size "
+                f"{(held - {dim}).pop()}; one tracker instance needs one embedding size (reset() it first)"
             )
 
     def _new_pool(self) -> TrackStore:

@@ -135,10 +135,18 @@ class XYAHKalmanFilter:
         """
         z = np.asarray(measurements, dtype=np.float64).reshape(-1, 4)
         proj_mean, s = self.project(mean, cov)
-        linv = np.linalg.inv(np.linalg.cholesky(s))  # (T, 4, 4)
-        d = z[None, :, :] - proj_mean[:, None, :]  # (T, N, 4)
-        w = np.einsum("tij,tnj->tni", linv, d)  # (T, N, 4)
-        return np.einsum("tni,tni->tn", w, w)
+        linv = np.linalg.inv(np.linalg.cholesky(s))  # (T, 4, 4), lower triangular
+        # w = linv @ (z - mean) one (T, N) component at a time: the triangle only, no (T, N, 4)
+        # temporaries (several times faster than einsum for 10,000 x 10,000 pairs)
+        d = [np.subtract(z[None, :, j], proj_mean[:, j, None]) for j in range(4)]  # 4 x (T, N)
+        out = np.zeros((len(proj_mean), len(z)))
+        w, tmp = np.empty_like(out), np.empty_like(out)
+        for i in range(4):
+            np.multiply(linv[:, i, 0, None], d[0], out=w)
+            for j in range(1, i + 1):
+                w += np.multiply(linv[:, i, j, None], d[j], out=tmp)
+            out += np.multiply(w, w, out=tmp)
+        return out
 
 
 class XYSRKalmanFilter:

@@ -4,6 +4,11 @@ Costs are computed in row blocks of at most ``BLOCK`` entries and kept only wher
 match (cost below the threshold), so a frame with 10,000 tracks and 10,000 boxes never holds a
 dense 10,000 x 10,000 matrix. The assignment is then solved per connected component of the
 candidate graph; that is exact, because a pair above the limit is never matched.
+
+Two bounds keep pathological frames (thousands of boxes all overlapping, e.g. detections
+without NMS) linear in memory: a row keeps at most ``MAX_PER_ROW`` candidates (its cheapest;
+exact whenever no row has more), and a component larger than ``DENSE_LIMIT`` entries is solved
+with scipy's sparse LAPJVsp (``min_weight_full_bipartite_matching``) instead of a dense matrix.
 """
 
 from __future__ import annotations
@@ -12,11 +17,13 @@ from collections.abc import Callable
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
+from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components, min_weight_full_bipartite_matching
 
 __all__ = [
     "BLOCK",
+    "DENSE_LIMIT",
+    "MAX_PER_ROW",
     "iou_matrix",
     "cosine_distance",
     "candidate_pairs",
@@ -25,7 +32,8 @@ __all__ = [
 ]
 
 BLOCK = 1 << 20  # cost entries per block (8 MiB of float64)
-DENSE_LIMIT = 1 << 16  # larger candidate sub-problems are split into connected components
+DENSE_LIMIT = 1 << 16  # larger candidate sub-problems: connected components, then sparse
+MAX_PER_ROW = 64  # candidates kept per row (its cheapest): memory stays O(rows * MAX_PER_ROW)
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> np.ndarray:
@@ -63,21 +71,34 @@ def candidate_pairs(
     n_cols: int,
     cost_block: Callable[[int, int], np.ndarray],
     thresh: float,
+    max_per_row: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The (row, col, cost) triples with ``cost < thresh``, computed in row blocks.
 
     Args:
         cost_block: ``cost_block(r0, r1)`` returns the (r1 - r0, n_cols) costs of rows r0:r1;
             NaN and inf entries never match.
+        max_per_row: a row with more candidates keeps only its ``max_per_row`` cheapest (ties
+            at the cut broken arbitrarily); None: :data:`MAX_PER_ROW`.
     Returns:
         rows (K,), cols (K,) int64 and costs (K,) float64, row-major order.
     """
+    cap = MAX_PER_ROW if max_per_row is None else int(max_per_row)
     rows, cols, costs = [], [], []
     if n_rows and n_cols:
         step = max(1, BLOCK // n_cols)
         for r0 in range(0, n_rows, step):
             block = cost_block(r0, min(n_rows, r0 + step))
-            r, c = np.nonzero(block < thresh)  # NaN compares False
+            ok = block < thresh  # NaN compares False
+            if n_cols > cap:
+                crowded = np.flatnonzero(ok.sum(1) > cap)  # rows with too many candidates
+                if len(crowded):
+                    sub = np.where(ok[crowded], block[crowded], np.inf)  # (k, n_cols)
+                    best = np.argpartition(sub, cap - 1, axis=1)[:, :cap]  # all finite
+                    keep = np.zeros(sub.shape, bool)
+                    np.put_along_axis(keep, best, True, axis=1)
+                    ok[crowded] = keep
+            r, c = np.nonzero(ok)
             rows.append(r + r0)
             cols.append(c)
             costs.append(block[r, c])
@@ -142,6 +163,10 @@ def sparse_assignment(
         ):
             ur, ri = np.unique(r, return_inverse=True)
             uc, ci = np.unique(c, return_inverse=True)
+            if len(ur) * len(uc) > DENSE_LIMIT:  # a large component: never a dense matrix
+                a, b = _sparse_lsa(ri, ci, v, len(ur), len(uc), fill)
+                matched.append(np.stack([ur[a], uc[b]], axis=1))
+                continue
             sub = np.full((len(ur), len(uc)), fill, dtype=np.float64)  # (r, c) of one component
             sub[ri, ci] = v
             a, b = linear_sum_assignment(sub)
@@ -152,6 +177,30 @@ def sparse_assignment(
     um_rows = np.setdiff1d(np.arange(n_rows), m[:, 0])
     um_cols = np.setdiff1d(np.arange(n_cols), m[:, 1])
     return m, um_rows, um_cols
+
+
+def _sparse_lsa(
+    rows: np.ndarray, cols: np.ndarray, costs: np.ndarray, n_rows: int, n_cols: int, fill: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """The cost-limited optimum over sparse candidates, with memory linear in their number.
+
+    lapjv's ``extend_cost`` as a sparse graph of R + C nodes a side: row i may also take its
+    own dummy column (cost ``fill``), column j its own dummy row (cost 0), and the dummies of a
+    candidate pair (i, j) pair up at cost 0. A perfect matching of it is a partial matching of
+    the candidates costing ``sum(matched - fill)`` plus a constant: the dense problem's optimum.
+    Costs and ``fill`` are first shifted by the same amount so that the smallest cost is 0 (the
+    optimum is unchanged, and LAPJVsp is many times faster with the unmatched cost on the row
+    side), then every weight by 1 (scipy drops zero weights). Returns matched (row, col).
+    """
+    k = len(rows)
+    low = float(costs.min())
+    r = np.concatenate([rows, np.arange(n_rows), n_rows + np.arange(n_cols), n_rows + cols])
+    c = np.concatenate([cols, n_cols + np.arange(n_rows), np.arange(n_cols), n_cols + rows])
+    w = np.concatenate([costs - low, np.full(n_rows, fill - low), np.zeros(n_cols), np.zeros(k)])
+    graph = csr_matrix((w + 1.0, (r, c)), shape=(n_rows + n_cols, n_cols + n_rows))
+    a, b = min_weight_full_bipartite_matching(graph)  # (R + C,) row nodes, their col nodes
+    real = (a < n_rows) & (b < n_cols)
+    return a[real].astype(np.int64), b[real].astype(np.int64)
 
 
 def linear_assignment(cost: np.ndarray, thresh: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

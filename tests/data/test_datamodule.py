@@ -48,9 +48,9 @@ def test_pairs_respect_the_sampler(synth_root):
         ds = _dm(synth_root, f"data.sampler={spec}").datasets["train"]
         assert len(ds) == 24  # every frame of both sequences is a sample
         gaps = []
-        for _ in range(3):
+        for epoch in range(3):
             for i in range(len(ds)):
-                s, p, t = ds.pair_frames(i, ds._rng(i))
+                s, p, t = ds.pair_frames(i, ds._rng(i, epoch))
                 assert 1 <= p <= t and t - p <= max_gap
                 assert p < t or t == 1  # only the first frame pairs with itself
                 gaps.append(t - p)
@@ -74,6 +74,44 @@ def test_batch_shapes_and_targets(synth_root):
         assert torch.all(peaks == 1.0)
         assert torch.all(f["ids"][b, k] >= 0)
     assert torch.all(batch["meta"]["frame"] - batch["meta"]["prev_frame"] <= 3)
+
+
+def test_training_windows_shrink_images_and_targets_not_validation(synth_root):
+    dm = _dm(synth_root, "data.augment.crop=[64,96]")
+    batch = next(iter(dm.train_dataloader()))
+    for key in ("prev", "cur"):
+        f = batch[key]
+        assert f["image"].shape == (3, 3, 64, 96)
+        assert f["hm"].shape == (3, 10, 16, 24) and f["ignore"].shape == (3, 16, 24)
+        m = f["mask"].bool()
+        b, k = torch.nonzero(m, as_tuple=True)
+        assert torch.all(f["ind"][b, k] < 16 * 24)  # centres index the window's map
+        assert torch.all(f["hm"].flatten(2)[b, f["cls"][b, k], f["ind"][b, k]] == 1.0)
+    val = dm._dataset("train", train=False)[3]
+    assert val["cur"]["image"].shape == (3, 96, 160) and val["cur"]["hm"].shape == (10, 24, 40)
+
+
+def test_training_order_and_draws_are_functions_of_seed_and_epoch(synth_root):
+    # What makes --resume exact: a fresh data module (a resumed process) yields the same
+    # batches for an epoch as one that already ran earlier epochs, and epochs differ.
+    def epoch_batches(dm, epoch):
+        loader = dm.train_dataloader()
+        loader.sampler.set_epoch(epoch)
+        return list(loader)
+
+    a, b = _dm(synth_root), _dm(synth_root)
+    epoch_batches(a, 0)
+    first, again = epoch_batches(a, 1), epoch_batches(b, 1)
+    assert len(first) == len(again) == 8
+    for x, y in zip(first, again, strict=True):
+        assert torch.equal(x["meta"]["frame"], y["meta"]["frame"])
+        assert torch.equal(x["cur"]["image"], y["cur"]["image"])
+        assert torch.equal(x["prev"]["hm"], y["prev"]["hm"])
+    other = epoch_batches(b, 2)
+    assert not all(
+        torch.equal(x["meta"]["frame"], y["meta"]["frame"])
+        for x, y in zip(first, other, strict=True)
+    )
 
 
 def test_identities_cover_the_training_labels(synth_root):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -12,9 +14,11 @@ from stcmot.data.transforms import (
     AugmentParams,
     augment_frame,
     augment_pair,
+    check_crop,
     hsv_jitter,
     letterbox,
     letterbox_matrix,
+    output_size,
     to_tensor_layout,
     transform_boxes,
 )
@@ -305,3 +309,62 @@ def test_to_tensor_layout_rgb_unit_range():
     np.testing.assert_allclose(t[0], 0.2)  # R
     np.testing.assert_allclose(t[1], 0.0)
     np.testing.assert_allclose(t[2], 1.0)  # B
+
+
+# ---------------------------------------------------------------------------------------------
+# training windows (crop)
+# ---------------------------------------------------------------------------------------------
+
+
+def test_crop_is_a_window_of_the_full_augmented_input():
+    # Same draw with and without the window: the window is the full input shifted by the
+    # corner, pixels and boxes alike, at the same scale.
+    img, boxes = white_rect_image()
+    full_cfg = AugmentConfig(hsv=None)
+    crop_cfg = AugmentConfig(hsv=None, crop=(320, 512))
+    params = AugmentParams(angle=3.0, scale=0.9, translate=(20.0, -10.0), crop=(300, 100))
+    full = augment_frame(img, boxes, None, INPUT, replace(params, crop=(0, 0)), full_cfg)
+    win = augment_frame(img, boxes, None, INPUT, params, crop_cfg)
+    assert win.image.shape == (320, 512, 3)
+    np.testing.assert_array_equal(win.image, full.image[100:420, 300:812])
+    np.testing.assert_allclose(win.matrix[:, 2], full.matrix[:, 2] - [300, 100])
+    # The white rectangle (about 470..760 x 170..400 in the full input) is cut by the window.
+    np.testing.assert_allclose(
+        win.boxes, np.clip(full.boxes - [300, 100, 300, 100], 0, [512, 320, 512, 320]), atol=1e-4
+    )
+    assert iou(bright_box(win.image), win.boxes[0]) > 0.95
+
+
+def test_crop_corner_is_drawn_inside_the_input_and_shared_by_the_pair():
+    img, boxes = white_rect_image()
+    cfg = AugmentConfig(crop=(192, 320))
+    corners = []
+    for seed in range(30):
+        pair = augment_pair(
+            (img, img), (boxes, boxes), None, INPUT, cfg, np.random.default_rng(seed)
+        )
+        assert pair.prev.params.crop == pair.cur.params.crop
+        x0, y0 = pair.cur.params.crop
+        assert 0 <= x0 <= 1088 - 320 and 0 <= y0 <= 608 - 192
+        assert pair.cur.image.shape == (192, 320, 3)
+        corners.append((x0, y0))
+    assert len(set(corners)) > 25  # drawn, not fixed
+    # Without a window the draw stream is unchanged (9 uniforms) and the corner stays (0, 0).
+    plain = augment_pair(
+        (img, img), (boxes, boxes), None, INPUT, AugmentConfig(), np.random.default_rng(0)
+    )
+    assert plain.cur.params.crop == (0, 0) and plain.cur.image.shape == (608, 1088, 3)
+
+
+def test_crop_applies_to_training_only_and_is_checked():
+    assert output_size(AugmentConfig(crop=(192, 320)), INPUT) == (192, 320)
+    assert output_size(AugmentConfig(crop=(192, 320), enabled=False), INPUT) == INPUT
+    img, boxes = white_rect_image()
+    val = augment_pair(
+        (img, img), (boxes, boxes), None, INPUT, AugmentConfig(crop=(192, 320), enabled=False)
+    )
+    assert val.cur.image.shape == (608, 1088, 3)
+    with pytest.raises(ValueError, match="larger than the input"):
+        check_crop((640, 320), INPUT)
+    with pytest.raises(ValueError, match="positive integers"):
+        check_crop((0, 320), INPUT)

@@ -1,0 +1,106 @@
+"""Faults: `stcmot fit` killed with SIGKILL mid-epoch and resumed ends with the same weights as
+an uninterrupted run; checkpoints are written to a temporary name and renamed."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from stcmot.data.synth import SynthConfig, synthesize
+
+EPOCHS = 3
+STEPS = 40  # per epoch: 80 pairs, batch 2
+
+
+@pytest.fixture(scope="module")
+def data_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("faults")
+    synthesize(root / "train", SynthConfig(sequences=2, frames=40, size=(192, 128), seed=3))
+    return root
+
+
+def _fit_cmd(data_root, runs, *extra):
+    return [
+        sys.executable,
+        "-m",
+        "stcmot.cli",
+        "fit",
+        "--recipe",
+        "synthetic",
+        f"data.train={data_root}/train",
+        "data.val=null",
+        "data.synth=null",
+        "data.input_size=[128,192]",
+        "data.batch_size=2",
+        "data.max_objects=32",
+        "model.backbone={name: tiny}",
+        "model.head_conv=16",
+        f"trainer.max_epochs={EPOCHS}",
+        "trainer.log_every_n_steps=1",
+        "callbacks.progress_bar=none",
+        "logger=none",
+        f"run.root={runs}",
+        *extra,
+    ]
+
+
+def _env():
+    # the same thread count in every process: CPU kernels are then deterministic
+    return {**os.environ, "OMP_NUM_THREADS": "1", "HF_HUB_OFFLINE": "1"}
+
+
+def _weights(run):
+    ckpt = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    return ckpt, ckpt["state_dict"]
+
+
+def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(data_root, tmp_path):
+    done = subprocess.run(
+        _fit_cmd(data_root, tmp_path / "a"), env=_env(), capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    ref_ckpt, ref = _weights(tmp_path / "a" / "fit" / "synthetic")
+    assert ref_ckpt["global_step"] == EPOCHS * STEPS
+
+    run = tmp_path / "b" / "fit" / "synthetic"
+    last = run / "checkpoints" / "last.ckpt"
+    proc = subprocess.Popen(
+        _fit_cmd(data_root, tmp_path / "b"),
+        env=_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 240
+        while not last.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert last.exists(), "no checkpoint after the first epoch"
+        time.sleep(0.5)  # into the second epoch (40 steps of about 50 ms)
+        assert proc.poll() is None, "the run finished before it could be killed"
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == -signal.SIGKILL
+    killed_ckpt, _ = _weights(run)
+    assert killed_ckpt["global_step"] < EPOCHS * STEPS  # the kill came before the end
+
+    resumed = subprocess.run(
+        [sys.executable, "-m", "stcmot.cli", "fit", "--resume", str(run)],
+        env=_env(),
+        capture_output=True,
+        text=True,
+    )
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    got_ckpt, got = _weights(run)
+    assert got_ckpt["global_step"] == ref_ckpt["global_step"]
+    assert got.keys() == ref.keys()
+    different = [k for k in ref if not torch.equal(ref[k], got[k])]
+    assert not different, f"resumed weights differ from the uninterrupted run: {different[:5]}"
