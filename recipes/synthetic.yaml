@@ -1,19 +1,23 @@
 # A CPU-sized run on synthetic UAV video (written by `stcmot synth` on first use, no download):
-# both temporal heads, a small backbone, the 5 VisDrone-evaluated classes, a short schedule.
-# Trains in about 15 minutes on 2 CPU cores (docs/training.md has what it reaches).
+# both temporal heads, a small backbone, the 10 VisDrone classes (evaluated on the 5 of Task 4b,
+# as in the paper), 64-d embeddings, bf16 autocast, a short schedule. Trains in about 15 minutes
+# on 2 CPU cores (docs/training.md has what it reaches).
 base: visdrone
 name: synthetic
 
 model:
   backbone: {name: "timm:regnetx_002"}
   head_conv: 64
+  reid_dim: 64     # the paper's 128 costs about 11 % more per step here (TEBM, ReID, TDRM)
 
 data:
   train: ${oc.env:STCMOT_DATA,data}/synthetic/train
   val: ${oc.env:STCMOT_DATA,data}/synthetic/val
   test: null
-  classes: [1, 4, 5, 6, 9]        # pedestrian, car, van, truck, bus (VisDrone Task 4b classes)
-  num_classes: 5
+  # all 10 classes (the base recipe's): trained on people, bicycles, tricycles and motors too,
+  # the network learns not to report them as pedestrians or cars, which the Task 4b evaluation
+  # would count as false positives (5 trained classes with the rest ignored: 1 FP in 3 was
+  # a pedestrian reported on a 'people' object)
   input_size: [320, 512]
   batch_size: 4
   num_workers: 0
@@ -26,14 +30,17 @@ data:
 
 optim:
   lr: 1.0e-3
-  lr_steps: [8]
+  lr_steps: [12]
 
 trainer:
-  max_epochs: 10
+  max_epochs: 15
   accelerator: cpu
   devices: 1
+  # bf16 autocast: 1.6x faster steps on CPUs with AMX / AVX512-BF16 (this one); on a CPU
+  # without them use trainer.precision=32
+  precision: bf16-mixed
   log_every_n_steps: 10
-  check_val_every_n_epoch: 2   # validation (and the tracking of the val split) costs CPU time
+  check_val_every_n_epoch: 5   # validation (and the tracking of the val split) costs CPU time
 
 callbacks:
   checkpoint: {monitor: val/f1, mode: max}

@@ -35,14 +35,27 @@ class Detections:
 
     @classmethod
     def from_array(cls, array, embeddings=None) -> Detections:
-        """From an (N, 6) array ``x1, y1, x2, y2, score, class`` (or (N, 5) without class)."""
+        """From an (N, 6) array ``x1, y1, x2, y2, score, class`` (or (N, 5) without class).
+
+        A class that is NaN, infinite or beyond int64 cannot be an integer class: that row
+        gets class -1 and a NaN score, so the trackers drop it (with an
+        ``InvalidDetectionsWarning``) like any row with a non-finite value.
+        """
         a = np.asarray(array, dtype=np.float64).reshape(
             -1, np.shape(array)[-1] if np.size(array) else 6
         )
-        classes = a[:, 5].astype(np.int64) if a.shape[1] > 5 else np.zeros(len(a), np.int64)
-        emb = None if embeddings is None else np.asarray(embeddings, np.float32).reshape(len(a), -1)
+        score = a[:, 4].copy()
+        classes = np.zeros(len(a), np.int64)
+        if a.shape[1] > 5:
+            bad = ~(np.abs(a[:, 5]) < 2.0**63)  # NaN compares False
+            score[bad] = np.nan
+            classes = np.where(bad, -1, a[:, 5]).astype(np.int64)
+        emb = None
+        if embeddings is not None:
+            emb = np.asarray(embeddings, np.float32)
+            emb = emb.reshape(len(a), -1 if len(a) else (emb.shape[-1] if emb.ndim > 1 else 0))
         with np.errstate(over="ignore"):  # beyond float32: inf, which the trackers drop
-            return cls(a[:, :4].astype(np.float32), a[:, 4].astype(np.float32), classes, emb)
+            return cls(a[:, :4].astype(np.float32), score.astype(np.float32), classes, emb)
 
     def as_array(self) -> np.ndarray:
         """(N, 6) float32 ``x1, y1, x2, y2, score, class``."""

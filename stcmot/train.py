@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 from typing import Any
@@ -117,6 +118,30 @@ def _is_checkpoint_io(plugin) -> bool:
     from lightning.fabric.plugins.io.checkpoint_io import CheckpointIO
 
     return isinstance(plugin, CheckpointIO)
+
+
+@contextlib.contextmanager
+def out_of_memory_hint(cfg, stage: str):
+    """Turn an accelerator out-of-memory error into a one-line :class:`StcmotError` that says
+    what was being run and which recipe keys lower the memory (the user's fix)."""
+    import torch
+
+    try:
+        yield
+    except torch.OutOfMemoryError as exc:
+        data, trainer = cfg.data, cfg.trainer
+        h, w = data.input_size
+        batch = data.batch_size if stage == "fit" else (data.val_batch_size or data.batch_size)
+        precision = trainer.get("precision", "32")
+        first = " ".join(str(exc).split())[:120]
+        raise StcmotError(
+            f"out of accelerator memory in {stage} at data.batch_size={batch} (per device), "
+            f"data.input_size=[{h}, {w}], trainer.precision={precision} ({first}); lower "
+            f"data.batch_size (data.val_batch_size for validation) or data.input_size, use "
+            f"trainer.precision=16-mixed or bf16-mixed, or keep the batch with "
+            f"trainer.accumulate_grad_batches",
+            field="data.batch_size",
+        ) from None
 
 
 def make_trainer(cfg, run_dir: Path, **overrides: Any):
@@ -253,7 +278,8 @@ def fit(
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
     try:
-        trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt_path) if ckpt_path else None)
+        with out_of_memory_hint(cfg, "fit"):
+            trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt_path) if ckpt_path else None)
     finally:
         if previous is None:
             os.environ.pop(RUN_DIR_ENV, None)
@@ -282,5 +308,6 @@ def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:
         dm.cfg["val"], dm.cfg["val_sequences"] = dm.cfg.get("test"), dm.cfg.get("test_sequences")
     if not dm.cfg.get("val"):
         raise StcmotError(f"the recipe has no data.{'test' if stage == 'test' else 'val'} split")
-    trainer.validate(module, datamodule=dm)
+    with out_of_memory_hint(cfg, stage):
+        trainer.validate(module, datamodule=dm)
     return run_dir

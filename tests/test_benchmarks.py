@@ -155,3 +155,31 @@ def test_eval_tiny(uavdt_root):
     counts = rows(out, "## Counts, all sequences")
     assert [r[0] for r in counts][:3] == ["TP / CLR_TP", "FN / CLR_FN", "FP / CLR_FP"]
     assert "semantics agree (TP FN FP MT PT ML IDTP IDFP IDFN): identical" in out
+
+
+def test_synthetic_goal_script_fits_tracks_and_scores(tmp_path):
+    # the README's main job end to end at toy scale: fit, unseen synth test set, track, eval
+    out = run(
+        "synthetic.py",
+        "--root",
+        str(tmp_path / "runs"),
+        "--sequences",
+        "1",
+        "--frames",
+        "4",
+        "--",
+        f"data.train={tmp_path}/data/train",
+        f"data.val={tmp_path}/data/val",
+        "data.synth={sequences: 2, frames: 4, size: [160, 96], seed: 1, difficulty: 0.3}",
+        "data.input_size=[96,160]",
+        "data.batch_size=2",
+        "model.backbone={name: tiny}",
+        "model.head_conv=16",
+        "trainer.max_epochs=1",
+        "trainer.check_val_every_n_epoch=1",
+        "trainer.precision=32",
+        "callbacks.progress_bar=none",
+    )
+    table = out[out.index("| measure") :]
+    assert "fit wall time" in table and "min" in table.splitlines()[2]
+    assert "unseen test (seed 77) MOTA / IDF1" in table and "val MOTA / IDF1" in table

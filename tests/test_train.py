@@ -69,7 +69,8 @@ def test_load_model_rebuilds_the_trained_network(trained):
     assert not torch.equal(fresh.det.hm[2].weight, w)  # untrained differs
     x = torch.rand(1, 3, 64, 96)
     prev, cur = net(x, x)
-    assert cur["hm"].shape == (1, 5, 16, 24) and cur["id"].shape == (1, 128, 16, 24)  # 5 classes
+    # the synthetic recipe: 10 classes, 64-d embeddings
+    assert cur["hm"].shape == (1, 10, 16, 24) and cur["id"].shape == (1, 64, 16, 24)
 
 
 def test_streaming_step_returns_detections_in_image_coordinates(trained):
@@ -294,6 +295,8 @@ def test_nonfinite_loss_stops_or_skips(tmp_path):
                 "model.head_conv=16",
                 "data.input_size=[64,96]",
                 f"optim.nonfinite={policy}",
+                "data.classes=[1,4,5,6,9]",
+                "data.num_classes=5",
             ],
         )
         return STCMOTModule(OmegaConf.to_container(cfg), [3, 3, 3, 3, 3])

@@ -244,14 +244,19 @@ def _first(table: Table, bad: np.ndarray, field: str | None, message) -> None:
 
 
 def _fmt(v: float) -> str:
-    return str(int(v)) if float(v).is_integer() else repr(float(v))
+    return str(int(v)) if float(v).is_integer() and abs(v) < 1e16 else repr(float(v))
 
 
-def check_integer(table: Table, names: Iterable[str]) -> None:
-    """Columns that must hold whole numbers (frames, ids, categories)."""
+def check_integer(table: Table, names: Iterable[str], dtype=None) -> None:
+    """Columns that must hold whole numbers (frames, ids, categories), within the range of
+    the integer ``dtype`` they are stored as when given (no silent wrap-around in the cast)."""
+    lo, hi = (0, -1) if dtype is None else (np.iinfo(dtype).min, np.iinfo(dtype).max)
     for name in names:
         v = table.col(name)
         _first(table, v != np.round(v), name, lambda x: f"not an integer: {float(x)!r}")
+        if dtype is not None:
+            bad = (v < float(lo)) | (v >= float(hi) + 1)  # float(hi) + 1: 2**63 for int64
+            _first(table, bad, name, lambda x: f"out of range: {_fmt(x)} (expected {lo}..{hi})")
 
 
 def check_boxes(table: Table, *, frame: str = "frame", track_id: str | None = "id") -> None:
@@ -263,14 +268,21 @@ def check_boxes(table: Table, *, frame: str = "frame", track_id: str | None = "i
     if not finite.all():
         i, j = (int(x) for x in np.argwhere(~finite)[0])
         raise table.error(i, table.columns[j], f"not a finite number: {float(table.values[i, j])}")
-    check_integer(table, [frame] + ([track_id] if track_id else []))
+    big = np.abs(table.values) > np.finfo(np.float32).max  # boxes, scores are stored as float32
+    if big.any():
+        i, j = (int(x) for x in np.argwhere(big)[0])
+        raise table.error(
+            i, table.columns[j], f"number too large: {float(table.values[i, j])!r} (beyond float32)"
+        )
+    check_integer(table, [frame])
+    if track_id:
+        check_integer(table, [track_id], np.int64)
     f = table.col(frame)
     _first(table, f < 1, frame, lambda x: f"frame numbers start at 1, got {_fmt(x)}")
     _first(table, f > np.iinfo(np.int32).max, frame, lambda x: f"frame number too large: {_fmt(x)}")
     for name in ("width", "height"):
-        _first(
-            table, table.col(name) <= 0, name, lambda x, n=name: f"{n} must be > 0, got {_fmt(x)}"
-        )
+        size = table.col(name).astype(np.float32)  # 1e-50 > 0, but 0 in float32
+        _first(table, size <= 0, name, lambda x, n=name: f"{n} must be > 0, got {_fmt(x)}")
 
 
 def check_allowed(table: Table, name: str, allowed: Iterable[int], what: str = "category") -> None:

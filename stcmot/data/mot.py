@@ -6,6 +6,8 @@ import configparser
 import dataclasses
 from pathlib import Path
 
+import numpy as np
+
 from stcmot.data import DATASETS
 from stcmot.data._images import IMAGE_EXTENSIONS, list_frames, read_image_size
 from stcmot.data._parse import (
@@ -233,7 +235,7 @@ def _gt_annotations(gt: Table):
         return to_annotations(gt, score="conf")
     category = None
     if gt.has("class"):
-        check_integer(gt, ("class",))
+        check_integer(gt, ("class",), np.int16)  # the category is stored as int16
         category = gt.col("class").copy()
         category[category == -1] = 1  # -1: no class given
     return to_annotations(

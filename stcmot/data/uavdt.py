@@ -13,6 +13,7 @@ from stcmot.data._parse import (
     check_allowed,
     check_boxes,
     check_frame_range,
+    check_integer,
     check_unique,
     max_frame,
     read_table,
@@ -124,6 +125,8 @@ def _read_one(
     warn_if_empty(gt, name)
     check_boxes(gt)
     check_unique(gt)
+    if gt.has("in_view"):
+        check_integer(gt, ("in_view",), np.int8)  # stored as the int8 truncation
 
     whole = None
     whole_path = gt_path.with_name(f"{name}_gt_whole.txt")
@@ -131,6 +134,7 @@ def _read_one(
         whole = read_table(whole_path, WHOLE_COLUMNS)
         check_boxes(whole)
         check_allowed(whole, "category", CATEGORIES)
+        check_integer(whole, ("out_of_view",), np.int8)
         check_unique(whole)
 
     ignore = None
@@ -175,16 +179,16 @@ def _read_one(
 
 def _join(left: Table, right: Table) -> tuple[np.ndarray, np.ndarray]:
     """For each row of ``left``, whether ``right`` has its (frame, id) and at which row."""
-    span = int(max(left.col("id").max(), right.col("id").max())) + 2  # ids may be -1
-    lo = int(min(left.col("id").min(), right.col("id").min()))
-
-    def key(t: Table) -> np.ndarray:  # (N,) int64, unique per (frame, id)
-        return t.col("frame").astype(np.int64) * span + (t.col("id").astype(np.int64) - lo)
-
-    rkey = key(right)
+    # (frame, id) as one int64 key from the ranks of the values: no overflow for any ids
+    n = len(left)
+    frames = np.concatenate([left.col("frame"), right.col("frame")])  # (N + M,)
+    ids = np.concatenate([left.col("id"), right.col("id")])
+    _, frame = np.unique(frames, return_inverse=True)
+    uniq_ids, track = np.unique(ids, return_inverse=True)
+    key = frame.astype(np.int64) * len(uniq_ids) + track  # (N + M,), unique per (frame, id)
+    lkey, rkey = key[:n], key[n:]
     order = np.argsort(rkey, kind="stable")
     sorted_keys = rkey[order]
-    lkey = key(left)
     pos = np.searchsorted(sorted_keys, lkey).clip(0, len(sorted_keys) - 1)
     hit = sorted_keys[pos] == lkey
     return hit, order[pos]

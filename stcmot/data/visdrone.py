@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from stcmot.data import DATASETS
 from stcmot.data._images import list_frames, read_image_size
 from stcmot.data._parse import (
@@ -120,7 +122,7 @@ def _read_one(
     table = read_table(ann_path, COLUMNS)
     warn_if_empty(table, name)
     check_boxes(table)
-    check_integer(table, ("truncation",))
+    check_integer(table, ("truncation",), np.int8)  # stored as int8
     check_allowed(table, "category", CATEGORIES)
     cat = table.col("category")
     is_ignore = (cat == IGNORE_CATEGORIES[0]) | (cat == IGNORE_CATEGORIES[1])  # (N,)

@@ -125,8 +125,8 @@ def read_results(
 
     Raises:
         DataError: unreadable file, too few columns, a non-numeric, NaN or infinite value, a
-            non-integral id or category, a negative width or height, an unknown VisDrone
-            category; with ``file:line: column:``.
+            non-integral id or category, a frame or id beyond int64, a negative width or
+            height, an unknown VisDrone category; with ``file:line: column:``.
     """
     if format not in FORMATS:
         raise StcmotError(f"unknown result format {format!r} (expected {', '.join(FORMATS)})")
@@ -147,6 +147,11 @@ def read_results(
     bad = np.flatnonzero(ids != np.round(ids))
     if len(bad):
         raise table.error(int(bad[0]), "id", f"track id is not an integer: {ids[bad[0]]!r}")
+    # both are stored as int64 (a frame < 1 is dropped below)
+    for name, big in (("frame", table.col("frame") >= 2.0**63), ("id", np.abs(ids) >= 2.0**63)):
+        if big.any():
+            i = int(np.flatnonzero(big)[0])
+            raise table.error(i, name, f"number too large: {table.col(name)[i]!r}")
     for name in ("width", "height"):
         col = table.col(name)
         bad = np.flatnonzero(col < 0)

@@ -11,7 +11,9 @@ import time
 
 import pytest
 import torch
+from torch import nn
 
+from stcmot import HEADS
 from stcmot.data.synth import SynthConfig, synthesize
 
 EPOCHS = 3
@@ -104,3 +106,33 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(data_root, tm
     assert got.keys() == ref.keys()
     different = [k for k in ref if not torch.equal(ref[k], got[k])]
     assert not different, f"resumed weights differ from the uninterrupted run: {different[:5]}"
+
+
+@HEADS.register("oom_on_forward_test")
+class _OutOfMemoryHead(nn.Module):
+    """A ReID head that fails the way a too-large batch fails on a GPU."""
+
+    def __init__(self, in_channels: int, dim: int = 128):
+        super().__init__()
+        self.proj = nn.Conv2d(in_channels, dim, 1)
+
+    def forward(self, fm):
+        raise torch.OutOfMemoryError("CUDA out of memory. Tried to allocate 2.00 GiB")
+
+
+def test_out_of_memory_names_batch_and_input_size(data_root, tmp_path, capsys):
+    from stcmot.cli import main
+
+    code = main(
+        [
+            *_fit_cmd(data_root, tmp_path / "runs")[3:],
+            "trainer.max_epochs=1",
+            "model.heads.reid={name: oom_on_forward_test}",
+        ]
+    )
+    stderr = capsys.readouterr().err
+    err = [line for line in stderr.splitlines() if line.startswith("stcmot: error")]
+    assert code == 2 and len(err) == 1 and "Traceback" not in stderr, stderr[-2000:]
+    assert err[0].startswith("stcmot: error: data.batch_size: out of accelerator memory in fit")
+    assert "data.batch_size=2 (per device), data.input_size=[128, 192]" in err[0]
+    assert "Tried to allocate 2.00 GiB" in err[0] and "accumulate_grad_batches" in err[0]

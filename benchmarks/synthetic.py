@@ -1,0 +1,183 @@
+"""The README's main job, measured: `stcmot fit --recipe synthetic`, then tracking and scoring
+on synthetic sequences made with a seed the training never saw.
+
+Usage::
+
+    python benchmarks/synthetic.py                      # fit (about 15 min on 2 CPU cores) + test
+    python benchmarks/synthetic.py --run runs/fit/synthetic   # test an existing run only
+    python benchmarks/synthetic.py -- trainer.max_epochs=2    # recipe overrides after --
+
+Steps (each a real `stcmot` command, printed before it runs):
+
+1. `stcmot fit --recipe synthetic` in a fresh run folder (timed, wall clock), unless --run;
+2. `stcmot synth` of the unseen test set: the recipe's own `data.synth` settings (size,
+   difficulty, density) with --seed (77), --sequences (2) and --frames (60);
+3. `stcmot track` of the test set with the run's `last.ckpt` and the recipe's tracker;
+4. `stcmot eval --protocol visdrone` (Task 4b: pedestrian, car, van, truck, bus).
+
+Prints one table: fit wall time, the last validation numbers logged during fit, and the unseen
+test MOTA / IDF1 / precision / recall / identity switches, with the goals of the issue (at most
+about 15 minutes; at least 50 % MOTA and IDF1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import shlex
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+
+def _run(cmd: list[str]) -> None:
+    print("$ " + shlex.join(cmd), flush=True)
+    subprocess.run(cmd, check=True)
+
+
+def _stcmot(*args: str) -> list[str]:
+    return [sys.executable, "-m", "stcmot.cli", *args]
+
+
+def _last_validation(run: Path) -> dict[str, float]:
+    rows = []
+    for path in sorted(run.glob("logs/version_*/metrics.csv")):
+        with open(path, newline="") as fh:
+            rows += [r for r in csv.DictReader(fh) if r.get("val/f1")]
+    if not rows:
+        return {}
+    last = rows[-1]
+    return {k: float(v) for k, v in last.items() if k.startswith("val/") and v not in ("", None)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--run", type=Path, help="an existing fit run folder (skip training)")
+    parser.add_argument("--root", type=Path, default=Path("runs"), help="run.root for the fit")
+    parser.add_argument("--seed", type=int, default=77, help="seed of the unseen test set")
+    parser.add_argument("--sequences", type=int, default=2)
+    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument("overrides", nargs="*", help="recipe overrides for the fit (after --)")
+    args = parser.parse_args()
+
+    from omegaconf import OmegaConf
+
+    import stcmot
+
+    fit_s = None
+    if args.run is None:
+        name = f"synthetic-bench-{time.strftime('%Y%m%d-%H%M%S')}"
+        start = time.perf_counter()
+        _run(
+            _stcmot(
+                "fit",
+                "--recipe",
+                "synthetic",
+                "--name",
+                name,
+                f"run.root={args.root}",
+                *args.overrides,
+            )
+        )
+        fit_s = time.perf_counter() - start
+        run = args.root / "fit" / name
+    else:
+        run = args.run
+    ckpt = run / "checkpoints" / "last.ckpt"
+    recipe = stcmot.load_recipe(run / "config.yaml")
+    synth = OmegaConf.to_container(recipe.data.synth) if recipe.data.synth else {}
+
+    with tempfile.TemporaryDirectory(prefix="stcmot-synth-test-") as tmp:
+        test, results = Path(tmp) / "test", Path(tmp) / "results"
+        w, h = synth.get("size", (512, 320))
+        _run(
+            _stcmot(
+                "synth",
+                "--out",
+                str(test),
+                "--sequences",
+                str(args.sequences),
+                "--frames",
+                str(args.frames),
+                "--size",
+                f"{w}x{h}",
+                "--seed",
+                str(args.seed),
+                "--difficulty",
+                str(synth.get("difficulty", 0.5)),
+                "--density",
+                str(synth.get("density", 1.0)),
+            )
+        )
+        _run(
+            _stcmot(
+                "track",
+                "--ckpt",
+                str(ckpt),
+                "--source",
+                str(test),
+                "--out",
+                str(results),
+                "--no-progress",
+            )
+        )
+        report = Path(tmp) / "eval.json"
+        _run(
+            _stcmot(
+                "eval",
+                "--gt",
+                str(test),
+                "--results",
+                str(results),
+                "--protocol",
+                "visdrone",
+                "--json",
+                str(report),
+            )
+        )
+        overall = json.loads(report.read_text())["overall"]
+
+    val = _last_validation(run)
+
+    def pct(*values) -> str:
+        return " / ".join("-" if v is None else f"{v:.1f}" for v in values) + " %"
+
+    rows = [
+        ("fit wall time", f"{fit_s / 60:.1f} min" if fit_s else "(existing run)", "<= ~15 min"),
+        (
+            "val precision / recall",
+            pct(100 * val["val/precision"], 100 * val["val/recall"])
+            if "val/precision" in val
+            else "-",
+            "",
+        ),
+        (
+            "val MOTA / IDF1",
+            pct(val["val/MOTA"], val.get("val/IDF1")) if "val/MOTA" in val else "-",
+            "",
+        ),
+        (
+            f"unseen test (seed {args.seed}) MOTA / IDF1",
+            pct(overall["MOTA"], overall["IDF1"]),
+            ">= 50 / 50 %",
+        ),
+        (
+            "unseen test precision / recall",
+            pct(overall["Precision"], overall["Recall"]),
+            "",
+        ),
+        ("unseen test ID switches / GT boxes", f"{overall['IDSW']} / {overall['GT']}", ""),
+    ]
+    print(f"\nrun: {run}")
+    print(f"| {'measure':<38} | {'value':<18} | goal |")
+    print(f"|{'-' * 40}|{'-' * 20}|------|")
+    for label, value, goal in rows:
+        print(f"| {label:<38} | {value:<18} | {goal} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
