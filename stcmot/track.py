@@ -326,6 +326,8 @@ def run_tracking(
         if folder is None:
             folder = Path(out_dir())
         target = folder / f"{src.name}.txt"
+        for stale in folder.glob(f".{src.name}.txt.*.tmp"):  # what a killed run left half-written
+            stale.unlink(missing_ok=True)
         write_results(
             target, res.frames, res.ids, res.boxes_xywh, res.scores, res.classes, format=fmt
         )

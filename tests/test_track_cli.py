@@ -95,7 +95,10 @@ def test_resume_skips_finished_sequences(synth, tmp_path, capsys):
         == 0
     )
     first = (out / "synth_0000.txt").read_bytes()
+    second = (out / "synth_0001.txt").read_bytes()
+    # a run killed while writing synth_0001 leaves only its half-written temporary file
     (out / "synth_0001.txt").unlink()
+    (out / ".synth_0001.txt.abc123.tmp").write_bytes(second[: len(second) // 2])
     capsys.readouterr()
     assert (
         main(
@@ -114,8 +117,10 @@ def test_resume_skips_finished_sequences(synth, tmp_path, capsys):
         == 0
     )
     err = capsys.readouterr().err
-    assert "synth_0000: done already" in err and (out / "synth_0001.txt").is_file()
+    assert "synth_0000: done already" in err and "synth_0001: done already" not in err
     assert (out / "synth_0000.txt").read_bytes() == first
+    assert (out / "synth_0001.txt").read_bytes() == second  # redone, whole
+    assert not list(out.glob(".*.tmp"))  # the partial file is gone
 
 
 def test_track_errors_leave_nothing(synth, tmp_path, capsys, monkeypatch):
