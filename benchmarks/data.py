@@ -112,7 +112,6 @@ class Stages:
         return now
 
     def item(self, i: int) -> dict:
-        from stcmot.data._images import read_image
         from stcmot.data.pairs import _frame_dict
         from stcmot.data.transforms import augment_pair
 
@@ -121,8 +120,8 @@ class Stages:
         rng = ds._rng(i)
         s, p, t = ds.pair_frames(i, rng)
         ls = ds.sequences[s]
-        img_t = read_image(ls.sequence.frame_path(t))
-        img_p = img_t if p == t else read_image(ls.sequence.frame_path(p))
+        img_t = ls.sequence.read_frame(t)  # what FramePairDataset reads (checked frames)
+        img_p = img_t if p == t else ls.sequence.read_frame(p)
         t0 = self._tick("decode", t0)
         (bp, cp, ip), (bt, ct, it) = ls.frame_objects(p), ls.frame_objects(t)
         pair = augment_pair(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 import tempfile
 from collections.abc import Iterator
@@ -32,7 +33,9 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
         raise
 
 
+@functools.cache
 def _umask() -> int:
+    # read once: os.umask can only be read by setting it, which is process-wide (threads)
     mask = os.umask(0)
     os.umask(mask)
     return mask
