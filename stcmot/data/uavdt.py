@@ -65,7 +65,11 @@ def looks_like_uavdt(root: Path) -> bool:
 
 @DATASETS.register("uavdt")
 def read_uavdt(
-    root: str | Path, *, sequences: list[str] | None = None, require_images: bool = True
+    root: str | Path,
+    *,
+    sequences: list[str] | None = None,
+    require_images: bool = True,
+    whole: bool = True,
 ) -> list[Sequence]:
     """UAVDT MOT sequences (``M0101`` ... ``M1401``).
 
@@ -80,6 +84,9 @@ def read_uavdt(
         sequences: names to load (all when None).
         require_images: when False, images are not looked at: ``frame_paths`` is empty,
             ``image_size`` None and ``num_frames`` the last frame in the annotation files.
+        whole: False does not read ``_gt_whole.txt`` (every box category 1, no occlusion):
+            the UAVDT evaluation needs only ``_gt.txt`` and ``_gt_ignore.txt``, and the
+            DET file is the largest of the three.
 
     Returns:
         The sequences sorted by name.
@@ -102,11 +109,16 @@ def read_uavdt(
             )
         img_names = {p.name for p in img_dir.iterdir() if p.is_dir()}
     names = select_sequences(gt_names | img_names, sequences, root=root)
-    return [_read_one(root, name, gt_names, img_names, require_images) for name in names]
+    return [_read_one(root, name, gt_names, img_names, require_images, whole) for name in names]
 
 
 def _read_one(
-    root: Path, name: str, gt_names: set[str], img_names: set[str], require_images: bool
+    root: Path,
+    name: str,
+    gt_names: set[str],
+    img_names: set[str],
+    require_images: bool,
+    read_whole: bool,
 ) -> Sequence:
     gt_path = root / _GT / f"{name}_gt.txt"
     frames: tuple[Path, ...] = ()
@@ -130,7 +142,7 @@ def _read_one(
 
     whole = None
     whole_path = gt_path.with_name(f"{name}_gt_whole.txt")
-    if whole_path.is_file():
+    if read_whole and whole_path.is_file():
         whole = read_table(whole_path, WHOLE_COLUMNS)
         check_boxes(whole)
         check_allowed(whole, "category", CATEGORIES)

@@ -247,11 +247,15 @@ def evaluate(
     gt_root = Path(gt_root)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always", DataWarning)
+        fmt = gt_format if gt_format is not None else _GT_FORMAT[protocol]
+        # the UAVDT protocol scores _gt.txt against _gt_ignore.txt: the DET file is not needed
+        options = {"whole": False} if protocol == "uavdt" and fmt == "uavdt" else {}
         seqs = load_sequences(
             gt_root,
-            gt_format if gt_format is not None else _GT_FORMAT[protocol],
+            fmt,
             sequences=None if sequences is None else list(sequences),
             require_images=False,
+            **options,
         )
     for w in caught:  # the readers' warnings (an empty GT file) go to the report too
         if issubclass(w.category, DataWarning):

@@ -65,9 +65,16 @@ def frame_pairs(
     """
     lo = np.searchsorted(b_frame, a_frame, side="left")  # (Na,)
     cnt = np.searchsorted(b_frame, a_frame, side="right") - lo  # (Na,) pairs per a row
+    yield from _range_pairs(lo, cnt, chunk)
+
+
+def _range_pairs(
+    lo: np.ndarray, cnt: np.ndarray, chunk: int
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """(a row, j) for j in lo[a] .. lo[a] + cnt[a] - 1, every a row in order, chunked."""
     ends = np.cumsum(cnt)  # (Na,)
     start_row = 0
-    while start_row < len(a_frame):
+    while start_row < len(lo):
         base = ends[start_row - 1] if start_row else 0
         stop_row = int(np.searchsorted(ends, base + chunk, side="right"))
         stop_row = max(stop_row, start_row + 1)
@@ -80,6 +87,61 @@ def frame_pairs(
             ib = np.arange(total) - offset + np.repeat(lo[start_row:stop_row], c)
             yield ia, ib
         start_row = stop_row
+
+
+def overlap_pairs(
+    a_frame: np.ndarray,
+    a_box: np.ndarray,
+    b_frame: np.ndarray,
+    b_box: np.ndarray,
+    *,
+    chunk: int = 2_000_000,
+) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+    """Same-frame (a row, b row) pairs whose x ranges can overlap: a superset of IoU > 0.
+
+    A sweep on x instead of every pair of a frame: b rows are sorted by (frame, left), and a
+    row takes the b rows of its frame with ``left`` in ``[a.left - w_max, a.right)``, where
+    ``w_max`` is the widest b box of that frame (any b box overlapping a in x lies there).
+    On UAV frames (tens of boxes spread over the width) that is a few candidates per box
+    instead of all of them. Falls back to :func:`frame_pairs` for non-finite or huge
+    coordinates, where the sort key would lose precision.
+
+    Args:
+        a_frame, b_frame: (Na,), (Nb,) frame numbers, sorted.
+        a_box, b_box: (Na, 4), (Nb, 4) ``left, top, width, height``.
+
+    Yields:
+        (ia, ib): (P,) int64 row indices, grouped by a row (b rows not in order).
+    """
+    if len(a_frame) == 0 or len(b_frame) == 0:
+        return
+    a_box, b_box = np.asarray(a_box, np.float64), np.asarray(b_box, np.float64)
+    bw = np.maximum(b_box[:, 2], 0.0)
+    xs = np.concatenate([a_box[:, 0], a_box[:, 0] + a_box[:, 2], b_box[:, 0], b_box[:, 0] + bw])
+    frames_max = float(max(abs(int(a_frame[-1])), abs(int(b_frame[-1])), abs(int(a_frame[0]))))
+    wmax = float(bw.max())
+    if not np.isfinite(xs).all():
+        yield from frame_pairs(a_frame, b_frame, chunk=chunk)
+        return
+    xmin = float(xs.min()) - wmax - 1.0
+    span = float(xs.max()) - xmin + 1.0
+    if (frames_max + 1.0) * span > 2.0**40:  # keys keep ~12 bits below one pixel
+        yield from frame_pairs(a_frame, b_frame, chunk=chunk)
+        return
+    # widest b box of each b frame, looked up for each a row's frame
+    starts = np.flatnonzero(np.r_[True, b_frame[1:] != b_frame[:-1]])
+    uniq = b_frame[starts]
+    frame_wmax = np.maximum.reduceat(bw, starts)
+    at = np.clip(np.searchsorted(uniq, a_frame), 0, len(uniq) - 1)
+    a_wmax = np.where(uniq[at] == a_frame, frame_wmax[at], 0.0)
+    key = b_frame.astype(np.float64) * span + (b_box[:, 0] - xmin)
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    base = a_frame.astype(np.float64) * span
+    lo = np.searchsorted(key, base + (a_box[:, 0] - xmin) - a_wmax, side="left")
+    hi = np.searchsorted(key, base + (a_box[:, 0] + a_box[:, 2] - xmin), side="left")
+    for ia, j in _range_pairs(lo, np.maximum(hi - lo, 0), chunk):
+        yield ia, order[j]
 
 
 def box_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -116,8 +178,12 @@ def matching_pairs(
         (gi, hi, iou): (P,) GT rows, hypothesis rows and IoU, ordered by GT row then
         hypothesis row (inputs sorted by frame).
     """
+    if min_iou > 0 or (min_iou == 0 and not inclusive):  # a pair must overlap: sweep on x
+        candidates = overlap_pairs(gt_frame, gt_box, hyp_frame, hyp_box)
+    else:  # every same-frame pair passes
+        candidates = frame_pairs(gt_frame, hyp_frame)
     out_g, out_h, out_iou = [], [], []
-    for ia, ib in frame_pairs(gt_frame, hyp_frame):
+    for ia, ib in candidates:
         iou = box_iou(gt_box[ia], hyp_box[ib])  # (P,)
         ok = (1.0 - iou) <= (1.0 - min_iou) if inclusive else iou > min_iou
         out_g.append(ia[ok])
@@ -125,7 +191,9 @@ def matching_pairs(
         out_iou.append(iou[ok])
     if not out_g:
         return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
-    return np.concatenate(out_g), np.concatenate(out_h), np.concatenate(out_iou)
+    gi, hi, iou = np.concatenate(out_g), np.concatenate(out_h), np.concatenate(out_iou)
+    order = np.lexsort((hi, gi))  # by GT row, then hypothesis row
+    return gi[order], hi[order], iou[order]
 
 
 def _renumber(ids: np.ndarray) -> tuple[np.ndarray, int]:

@@ -10,7 +10,7 @@ import itertools
 import numpy as np
 import pytest
 
-from stcmot.eval.clear import box_iou, clear_mot, frame_pairs, matching_pairs
+from stcmot.eval.clear import box_iou, clear_mot, frame_pairs, matching_pairs, overlap_pairs
 
 
 def arrays(rows):
@@ -38,6 +38,49 @@ def test_frame_pairs_matches_brute_force_across_chunks():
         ]
         assert len(got) == len(expected) and set(got) == expected
         assert got == sorted(got)  # ordered by a row, then b row
+
+
+def _all_pairs(gf, gb, hf, hb, min_iou, inclusive):
+    """matching_pairs by brute force: IoU of every same-frame pair."""
+    out = []
+    for ia, ib in frame_pairs(gf, hf):
+        iou = box_iou(gb[ia], hb[ib])
+        ok = (1.0 - iou) <= (1.0 - min_iou) if inclusive else iou > min_iou
+        out += list(zip(ia[ok].tolist(), ib[ok].tolist(), iou[ok].tolist(), strict=True))
+    return sorted(out)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_the_x_sweep_finds_the_same_pairs_as_all_pairs(seed):
+    # matching_pairs only computes the IoU of pairs whose x ranges can overlap (overlap_pairs):
+    # it must find exactly the pairs of the brute force, in the same order, for any boxes
+    rng = np.random.default_rng(seed)
+    n, m, frames = int(rng.integers(1, 60)), int(rng.integers(1, 60)), int(rng.integers(1, 5))
+    gf = np.sort(rng.integers(1, frames + 1, n))
+    hf = np.sort(rng.integers(1, frames + 1, m))
+    gb = np.c_[rng.uniform(-50, 200, (n, 2)), rng.uniform(-5, 80, (n, 2))]  # some w, h < 0
+    hb = gb[rng.integers(0, n, m)] + rng.normal(0, 5, (m, 4))
+    if seed % 3 == 0:  # ties on the sort key
+        gb[:, 0], hb[:, 0] = np.round(gb[:, 0] / 10) * 10, np.round(hb[:, 0] / 10) * 10
+    if seed % 5 == 0:  # one very wide box and a zero-width one
+        hb[0, 2], hb[-1, 2] = 400.0, 0.0
+    for min_iou, inclusive in [(0.5, True), (0.0, False), (0.0, True), (0.2, False)]:
+        gi, hi, iou = matching_pairs(gf, gb, hf, hb, min_iou=min_iou, inclusive=inclusive)
+        got = list(zip(gi.tolist(), hi.tolist(), iou.tolist(), strict=True))
+        assert got == _all_pairs(gf, gb, hf, hb, min_iou, inclusive)
+
+
+def test_overlap_pairs_falls_back_to_all_pairs_for_huge_or_non_finite_boxes():
+    f = np.array([1, 1, 2])
+    a = np.array([[0, 0, 10, 10], [1e13, 0, 5, 5], [3, 3, 4, 4]], float)
+    b = np.array([[0, 0, 10, 10], [np.inf, 0, 5, 5], [3, 3, 4, 4]], float)
+    for boxes in (a, b):
+        got = {
+            (int(i), int(j)) for ia, ib in overlap_pairs(f, boxes, f, boxes) for i, j in zip(ia, ib)
+        }
+        assert got == {(0, 0), (0, 1), (1, 0), (1, 1), (2, 2)}  # every same-frame pair
+    gi, hi, _ = matching_pairs(f, a, f, a)
+    assert gi.tolist() == [0, 1, 2] and hi.tolist() == [0, 1, 2]
 
 
 def test_box_iou_conventions():

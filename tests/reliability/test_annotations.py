@@ -127,9 +127,14 @@ def test_unknown_uavdt_category(tmp_path, capsys):
     gt = _uavdt(tmp_path / "gt", "1,1,5,5,9,9,1,1,-1\n")
     whole = gt.with_name("M0101_gt_whole.txt")
     whole.write_text("1,1,5,5,9,9,1,1,7\n")
+    with pytest.raises(DataError) as info:
+        load_sequences(tmp_path / "gt", "uavdt", require_images=False)
+    assert str(info.value) == f"{whole}:1: category: unknown category 7 (expected 1..3)"
+    # the UAVDT MOT protocol scores _gt.txt against _gt_ignore.txt only: it never reads the
+    # DET file, so a bad category there does not stop an evaluation
     code, _, err = _eval(capsys, tmp_path / "gt", tmp_path, "--protocol", "uavdt")
-    user_error(code, err, f"{whole}:1: category: unknown category 7 (expected 1..3)")
-    nothing_left(tmp_path, "m.json")
+    assert code == 0, err
+    assert (tmp_path / "m.json").is_file()
 
 
 def test_empty_file_is_a_sequence_without_objects_with_a_warning(visdrone, tmp_path, capsys):
