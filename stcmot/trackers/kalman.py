@@ -25,16 +25,17 @@ __all__ = [
 def xyxy_to_xyah(boxes: np.ndarray) -> np.ndarray:
     """(N, 4) ``x1, y1, x2, y2`` to (N, 4) ``cx, cy, w / h, h`` (ByteTrack's measurement)."""
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    w, h = b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]
-    return np.stack([b[:, 0] + w / 2, b[:, 1] + h / 2, w / h, h], axis=1)
+    wh = b[:, 2:] - b[:, :2]
+    return np.concatenate([b[:, :2] + wh / 2, wh[:, :1] / wh[:, 1:], wh[:, 1:]], axis=1)
 
 
 def xyah_to_xyxy(state: np.ndarray) -> np.ndarray:
     """(N, >=4) ``cx, cy, a, h, ...`` to (N, 4) ``x1, y1, x2, y2``."""
     s = np.asarray(state, dtype=np.float64)
-    w, h = s[:, 2] * s[:, 3], s[:, 3]
-    x1, y1 = s[:, 0] - w / 2, s[:, 1] - h / 2
-    return np.stack([x1, y1, x1 + w, y1 + h], axis=1)  # official: tlwh, then br = tl + wh
+    wh = s[:, 2:4].copy()
+    wh[:, 0] *= s[:, 3]  # w = a * h
+    tl = s[:, :2] - wh / 2
+    return np.concatenate([tl, tl + wh], axis=1)  # official: tlwh, then br = tl + wh
 
 
 def xyxy_to_xysr(boxes: np.ndarray) -> np.ndarray:
@@ -53,9 +54,19 @@ def xysr_to_xyxy(state: np.ndarray) -> np.ndarray:
     return np.stack([s[:, 0] - w / 2, s[:, 1] - h / 2, s[:, 0] + w / 2, s[:, 1] + h / 2], axis=1)
 
 
-def _diag(std: np.ndarray) -> np.ndarray:
-    """(T, n) standard deviations to (T, n, n) diagonal covariances."""
-    return (std**2)[:, :, None] * np.eye(std.shape[1])
+# Entries of a flat (64,) 8 x 8 XYAH covariance (i, j) -> 8 i + j, for coordinate j = 0..3:
+_POS = np.arange(4) * 9  # (j, j)
+_VEL = _POS + 36  # (j + 4, j + 4)
+_POS_VEL = _POS + 4  # (j, j + 4)
+_VEL_POS = _POS + 32  # (j + 4, j)
+_BLOCKS = np.concatenate([_POS, _POS_VEL, _VEL_POS, _VEL])
+# P H' = P[:, :4] outside those blocks: all zero unless the coordinates were coupled
+_COUPLED = np.array([8 * i + j for j in range(4) for i in range(8) if i not in (j, j + 4)])
+
+
+def _diag(var: np.ndarray) -> np.ndarray:
+    """(T, n) variances to (T, n, n) diagonal covariances."""
+    return var[:, :, None] * np.eye(var.shape[1])
 
 
 class XYAHKalmanFilter:
@@ -77,38 +88,47 @@ class XYAHKalmanFilter:
         self.F = np.eye(8)
         self.F[:4, 4:] = np.eye(4)  # x += v * dt, dt = 1 frame
         self.H = np.eye(4, 8)
+        wp, wv = std_weight_position, std_weight_velocity
+        # per-state std as (height factor, constant): std = factor * h, or the constant where
+        # the factor is 0 (the aspect ratio and its velocity)
+        self._init_std = (
+            np.array([2 * wp, 2 * wp, 0, 2 * wp, 10 * wv, 10 * wv, 0, 10 * wv]),
+            {2: 1e-2, 6: 1e-5},
+        )
+        self._process_std = (np.array([wp, wp, 0, wp, wv, wv, 0, wv]), {2: 1e-2, 6: 1e-5})
+        self._measure_std = (np.array([wp, wp, 0, wp]), {2: 1e-1})
+
+    @staticmethod
+    def _variances(h: np.ndarray, std: tuple[np.ndarray, dict[int, float]]) -> np.ndarray:
+        """(T, n) variances ``std**2`` for heights h (T,), from a ``(factor, constants)`` pair."""
+        factor, constants = std
+        out = h[:, None] * factor
+        for j, value in constants.items():
+            out[:, j] = value
+        return np.square(out, out=out)
 
     def initiate(self, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 4) ``cx, cy, a, h`` to a new state: mean (N, 8) with zero velocity, cov (N, 8, 8)."""
         z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
-        h, one = z[:, 3], np.ones(len(z))
-        wp, wv = self.std_weight_position, self.std_weight_velocity
-        std = np.stack(
-            [2 * wp * h, 2 * wp * h, 1e-2 * one, 2 * wp * h]
-            + [10 * wv * h, 10 * wv * h, 1e-5 * one, 10 * wv * h],
-            axis=1,
-        )  # (N, 8)
-        return np.concatenate([z, np.zeros_like(z)], axis=1), _diag(std)
+        var = self._variances(z[:, 3], self._init_std)  # (N, 8)
+        cov = np.zeros((len(z), 8, 8))
+        cov.reshape(len(z), 64)[:, ::9] = var  # the diagonal
+        return np.concatenate([z, np.zeros_like(z)], axis=1), cov
 
     def process_noise(self, mean: np.ndarray) -> np.ndarray:
         """(T, 8, 8) Q for states (T, 8): height-scaled, from the height before the step."""
-        h, one = mean[:, 3], np.ones(len(mean))
-        wp, wv = self.std_weight_position, self.std_weight_velocity
-        std = np.stack(
-            [wp * h, wp * h, 1e-2 * one, wp * h, wv * h, wv * h, 1e-5 * one, wv * h], axis=1
-        )
-        return _diag(std)
+        return _diag(self._variances(mean[:, 3], self._process_std))
 
     def measurement_noise(self, mean: np.ndarray) -> np.ndarray:
         """(T, 4, 4) R for states (T, 8)."""
-        h, one = mean[:, 3], np.ones(len(mean))
-        wp = self.std_weight_position
-        return _diag(np.stack([wp * h, wp * h, 1e-1 * one, wp * h], axis=1))
+        return _diag(self._variances(mean[:, 3], self._measure_std))
 
     def predict(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One step for T tracks: mean (T, 8), cov (T, 8, 8) -> predicted mean and cov."""
-        q = self.process_noise(mean)
-        return mean @ self.F.T, self.F @ cov @ self.F.T + q
+        q = self._variances(mean[:, 3], self._process_std)  # (T, 8): Q is diagonal
+        new_cov = self.F @ cov @ self.F.T
+        new_cov.reshape(len(cov), 64)[:, ::9] += q
+        return mean @ self.F.T, new_cov
 
     def project(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """To measurement space: (T, 4) and (T, 4, 4) innovation covariance ``H P H' + R``."""
@@ -117,9 +137,33 @@ class XYAHKalmanFilter:
     def update(
         self, mean: np.ndarray, cov: np.ndarray, measurement: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Correct T tracks with T measurements (T, 4) ``cx, cy, a, h``; ``P - K S K'`` as official."""
+        """Correct T tracks with T measurements (T, 4) ``cx, cy, a, h``; ``P - K S K'`` as official.
+
+        ``H`` selects the first four states. F, Q, R and the initial P act on each coordinate's
+        (position, velocity) pair alone, so unless a state was warped (camera motion
+        compensation couples x and y) P is four 2 x 2 blocks, S is diagonal and the gain has
+        two entries per coordinate: the update is then written out per block, element-wise
+        over tracks, with the same products as ``K = P H' S^-1`` and ``P - (K S) K'``.
+        Otherwise the general update is solved.
+        """
         z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
-        proj_mean, s = self.project(mean, cov)  # (T, 4), (T, 4, 4)
+        n = len(mean)
+        flat = cov.reshape(n, 64)  # row-major: entry (i, j) is column 8 i + j
+        innovation = z - mean[:, :4]
+        r = self._variances(mean[:, 3], self._measure_std)  # (T, 4): R is diagonal
+        if not flat[:, _COUPLED].any():
+            # per coordinate j, rows P[j, j], P[j, j + 4], P[j + 4, j], P[j + 4, j + 4]
+            block = flat[:, _BLOCKS].reshape(n, 4, 4)
+            s = block[:, 0] + r  # (T, 4) diagonal of S
+            # (T, 2, 4): K[j, j], K[j + 4, j]; times 1 / S as LAPACK's solve does (same bits)
+            gain = block[:, ::2] * (1.0 / s)[:, None]
+            ks = gain * s[:, None]  # K S at the same entries
+            # (K S K')[a, b] for a, b in {j, j + 4}, in the order of the block rows
+            kskt = (ks[:, :, None] * gain[:, None, :]).reshape(n, 4, 4)
+            new_cov = cov.copy()
+            new_cov.reshape(n, 64)[:, _BLOCKS] = (block - kskt).reshape(n, 16)
+            return mean + (gain * innovation[:, None]).reshape(n, 8), new_cov
+        proj_mean, s = mean[:, :4], cov[:, :4, :4] + _diag(r)  # (T, 4), (T, 4, 4)
         pht = cov[:, :, :4]  # (T, 8, 4) = P H'
         gain = np.linalg.solve(s, pht.transpose(0, 2, 1)).transpose(0, 2, 1)  # (T, 8, 4)
         new_mean = mean + np.einsum("tij,tj->ti", gain, z - proj_mean)

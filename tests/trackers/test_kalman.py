@@ -115,3 +115,51 @@ def test_box_conversions_round_trip():
     np.testing.assert_allclose(xysr_to_xyxy(xyxy_to_xysr(b)), b)
     np.testing.assert_allclose(xyxy_to_xyah(b)[0], [30, 60, 0.5, 80])
     np.testing.assert_allclose(xyxy_to_xysr(b)[0], [30, 60, 3200, 0.5])
+
+
+def test_xyah_update_of_coupled_states_matches_filterpy():
+    """A rotated (camera-motion warped) state couples x and y: the general update path."""
+    from stcmot.trackers.cmc import warp_states
+
+    rng = np.random.default_rng(3)
+    kf = XYAHKalmanFilter()
+    zs = _measurements(rng, 5, 4)
+    mean, cov = kf.initiate(zs[0])
+    mean, cov = kf.predict(mean, cov)
+    mean, cov = kf.update(mean, cov, zs[1])
+    c, s = np.cos(0.2), np.sin(0.2)
+    mean, cov = warp_states(mean, cov, np.array([[c, -s, 5.0], [s, c, -3.0]]), "xyah")
+    assert np.abs(cov[:, 0, 1]).min() > 0  # coupled
+    for z in zs[2:]:
+        q = kf.process_noise(mean)
+        oracles = []
+        for i in range(5):
+            o = KalmanFilter(dim_x=8, dim_z=4)
+            o.F, o.H = kf.F.copy(), kf.H.copy()
+            o.x, o.P = mean[i].copy(), cov[i].copy()
+            o.predict(Q=q[i])
+            oracles.append(o)
+        mean, cov = kf.predict(mean, cov)
+        r = kf.measurement_noise(mean)
+        mean, cov = kf.update(mean, cov, z)
+        for i, o in enumerate(oracles):
+            o.update(z[i], R=r[i])
+            np.testing.assert_allclose(mean[i], o.x, rtol=1e-9, atol=1e-8)
+            np.testing.assert_allclose(cov[i], o.P, rtol=1e-7, atol=1e-8)
+
+
+def test_xyah_update_block_form_equals_the_general_solve():
+    """The per-block update of uncoupled states gives the general ``K = P H' S^-1`` result."""
+    rng = np.random.default_rng(4)
+    kf = XYAHKalmanFilter()
+    zs = _measurements(rng, 7, 6)
+    mean, cov = kf.initiate(zs[0])
+    for z in zs[1:]:
+        mean, cov = kf.predict(mean, cov)
+        pm, s = kf.project(mean, cov)
+        gain = np.linalg.solve(s, cov[:, :, :4].transpose(0, 2, 1)).transpose(0, 2, 1)
+        want_mean = mean + np.einsum("tij,tj->ti", gain, z - pm)
+        want_cov = cov - gain @ s @ gain.transpose(0, 2, 1)
+        mean, cov = kf.update(mean, cov, z)
+        np.testing.assert_allclose(mean, want_mean, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(cov, want_cov, rtol=1e-12, atol=1e-9)
