@@ -28,6 +28,7 @@ __all__ = [
     "cosine_distance",
     "candidate_pairs",
     "sparse_assignment",
+    "dense_assignment",
     "linear_assignment",
 ]
 
@@ -46,13 +47,20 @@ def iou_matrix(a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> np.ndarr
     a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
     b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
     off = 1.0 if plus_one else 0.0
-    iw = np.minimum(a[:, None, 2], b[None, :, 2]) - np.maximum(a[:, None, 0], b[None, :, 0]) + off
-    ih = np.minimum(a[:, None, 3], b[None, :, 3]) - np.maximum(a[:, None, 1], b[None, :, 1]) + off
-    inter = np.clip(iw, 0, None) * np.clip(ih, 0, None)  # (N, M)
-    area_a = (a[:, 2] - a[:, 0] + off) * (a[:, 3] - a[:, 1] + off)
-    area_b = (b[:, 2] - b[:, 0] + off) * (b[:, 3] - b[:, 1] + off)
-    union = area_a[:, None] + area_b[None, :] - inter
-    out = np.zeros_like(inter)
+    # in place on the (N, M) temporaries: a few numpy calls per matrix, as it is built per frame
+    iw = np.minimum(a[:, 2, None], b[:, 2])
+    iw -= np.maximum(a[:, 0, None], b[:, 0])
+    ih = np.minimum(a[:, 3, None], b[:, 3])
+    ih -= np.maximum(a[:, 1, None], b[:, 1])
+    if off:
+        iw += off
+        ih += off
+    inter = np.maximum(iw, 0.0, out=iw)
+    inter *= np.maximum(ih, 0.0, out=ih)  # (N, M)
+    wh_a, wh_b = a[:, 2:] - a[:, :2] + off, b[:, 2:] - b[:, :2] + off
+    union = np.add((wh_a[:, 0] * wh_a[:, 1])[:, None], wh_b[:, 0] * wh_b[:, 1])  # areas
+    union -= inter
+    out = np.zeros(inter.shape)
     np.divide(inter, union, out=out, where=inter > 0)
     return out
 
@@ -177,6 +185,50 @@ def sparse_assignment(
     um_rows = np.setdiff1d(np.arange(n_rows), m[:, 0])
     um_cols = np.setdiff1d(np.arange(n_cols), m[:, 1])
     return m, um_rows, um_cols
+
+
+def dense_assignment(
+    cost: np.ndarray, thresh: float, max_per_row: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`sparse_assignment` of the candidates :func:`candidate_pairs` keeps from a dense
+    (N, M) cost matrix (``cost < thresh``, at most ``max_per_row`` a row), with the same result.
+
+    The per-frame path of small problems (N * M <= :data:`DENSE_LIMIT`, no crowded row): one
+    assignment over the rows and columns that have a candidate, without building the candidate
+    triples. Anything else goes through ``candidate_pairs`` and ``sparse_assignment``.
+
+    Returns:
+        matches (K, 2) int64 ``(row, col)`` sorted by row; unmatched rows and unmatched cols
+        (ascending).
+    """
+    n_rows, n_cols = cost.shape
+    ok = cost < thresh  # NaN compares False
+    cap = MAX_PER_ROW if max_per_row is None else int(max_per_row)
+    per_row = ok.sum(1)
+    most = per_row.max(initial=0)
+    if most == 0:
+        return np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols)
+    per_col = ok.sum(0)
+    if most == 1 and per_col.max() == 1:
+        # every candidate is alone in its row and column: the optimum takes them all (any
+        # other assignment replaces one by the limit), so no solver is needed
+        rows = per_row.nonzero()[0]
+        m = np.empty((len(rows), 2), np.int64)
+        m[:, 0] = rows
+        m[:, 1] = ok[rows].argmax(1)  # the one candidate of each row
+        return m, (per_row == 0).nonzero()[0], (per_col == 0).nonzero()[0]
+    if n_rows * n_cols > DENSE_LIMIT or most > cap:
+        r, c, v = candidate_pairs(n_rows, n_cols, lambda r0, r1: cost[r0:r1], thresh, cap)
+        return sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh)
+    ur, uc = per_row.nonzero()[0], per_col.nonzero()[0]
+    sub = np.where(ok, cost, np.float64(thresh))[ur[:, None], uc]  # as sparse_assignment's
+    a, b = linear_sum_assignment(sub)
+    good = sub[a, b] < thresh
+    m = np.stack([ur[a[good]], uc[b[good]]], axis=1)  # rows ascending
+    free_rows, free_cols = np.ones(n_rows, bool), np.ones(n_cols, bool)
+    free_rows[m[:, 0]] = False
+    free_cols[m[:, 1]] = False
+    return m, free_rows.nonzero()[0], free_cols.nonzero()[0]
 
 
 def _sparse_lsa(

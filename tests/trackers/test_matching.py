@@ -82,3 +82,39 @@ def test_blocks_bound_memory(monkeypatch):
 
     r, c, v = candidate_pairs(9, 7, block, 0.5)
     assert max(calls) == 1 and len(r) == 63  # 10 // 7 = 1 row per block
+
+
+def _candidate_assignment(cost, thresh, cap=None):
+    r, c, v = candidate_pairs(*cost.shape, lambda r0, r1: cost[r0:r1], thresh, cap)
+    return matching.sparse_assignment(r, c, v, cost.shape, fill=thresh)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_dense_assignment_equals_the_candidate_path(seed):
+    """Same matches as candidate_pairs + sparse_assignment: ties, gated pairs, one-to-one
+    candidates, crowded rows (the per-row cap) and large problems included."""
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(0, 12, 2)
+    kind = seed % 4
+    if kind == 0:  # exact ties: duplicated columns and rows
+        cost = rng.choice([0.1, 0.3, 0.5, 0.9], (n, m))
+    elif kind == 1:  # mostly one-to-one
+        cost = np.full((n, m), 0.95)
+        k = min(n, m)
+        cost[rng.permutation(n)[:k], rng.permutation(m)[:k]] = rng.uniform(0, 0.5, k)
+    else:
+        cost = rng.uniform(0, 1, (n, m))
+    cost[rng.random((n, m)) < 0.2] = np.inf
+    cap = 2 if kind == 3 else None
+    got = matching.dense_assignment(cost, 0.6, cap)
+    want = _candidate_assignment(cost, 0.6, cap)
+    for g, w in zip(got, want, strict=True):
+        np.testing.assert_array_equal(g.reshape(-1), w.reshape(-1))
+        assert g.dtype == np.int64 or g.size == 0
+
+
+def test_dense_assignment_of_a_large_problem_uses_the_components(monkeypatch):
+    monkeypatch.setattr(matching, "DENSE_LIMIT", 4)
+    cost = np.array([[0.1, 0.2, 0.9], [0.2, 0.1, 0.9], [0.9, 0.9, 0.3]])
+    m, um_r, um_c = matching.dense_assignment(cost, 0.5)
+    assert m.tolist() == [[0, 0], [1, 1], [2, 2]] and not len(um_r) and not len(um_c)
