@@ -125,9 +125,12 @@ class XYAHKalmanFilter:
 
     def predict(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One step for T tracks: mean (T, 8), cov (T, 8, 8) -> predicted mean and cov."""
+        n = len(cov)
         q = self._variances(mean[:, 3], self._process_std)  # (T, 8): Q is diagonal
-        new_cov = self.F @ cov @ self.F.T
-        new_cov.reshape(len(cov), 64)[:, ::9] += q
+        fp = cov.copy()
+        fp[:, :4] += cov[:, 4:]  # F P: position rows += velocity rows
+        new_cov = (fp.reshape(n * 8, 8) @ self.F.T).reshape(n, 8, 8)  # (F P) F', one product
+        new_cov.reshape(n, 64)[:, ::9] += q
         return mean @ self.F.T, new_cov
 
     def project(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
