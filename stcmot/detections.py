@@ -41,15 +41,18 @@ class Detections:
         gets class -1 and a NaN score, so the trackers drop it (with an
         ``InvalidDetectionsWarning``) like any row with a non-finite value.
         """
-        a = np.asarray(array, dtype=np.float64).reshape(
-            -1, np.shape(array)[-1] if np.size(array) else 6
-        )
-        score = a[:, 4].copy()
+        a = np.asarray(array, dtype=np.float64)
+        if a.ndim != 2 or not a.size:
+            a = a.reshape(-1, a.shape[-1] if a.size else 6)
+        score = a[:, 4]
         classes = np.zeros(len(a), np.int64)
         if a.shape[1] > 5:
             bad = ~(np.abs(a[:, 5]) < 2.0**63)  # NaN compares False
-            score[bad] = np.nan
-            classes = np.where(bad, -1, a[:, 5]).astype(np.int64)
+            if bad.any():
+                score = np.where(bad, np.nan, score)
+                classes = np.where(bad, -1, a[:, 5]).astype(np.int64)
+            else:
+                classes = a[:, 5].astype(np.int64)
         emb = None
         if embeddings is not None:
             emb = np.asarray(embeddings, np.float32)

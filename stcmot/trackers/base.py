@@ -14,6 +14,9 @@ from stcmot.errors import StcmotError
 __all__ = ["Tracker", "Tracks", "TrackStore", "InvalidDetectionsWarning", "as_detections"]
 
 
+_F32_MAX = float(np.finfo(np.float32).max)
+
+
 class InvalidDetectionsWarning(UserWarning):
     """Some input detections were dropped (non-finite values or non-positive width/height)."""
 
@@ -129,13 +132,13 @@ def as_detections(detections) -> tuple[Detections, np.ndarray]:
                 f"(or (N, 5) without class), got shape {arr.shape}"
             )
         # finite, and within float32 (the trackers' dtype; larger values would become inf)
-        finite = (np.abs(arr) <= np.finfo(np.float32).max).all(1)  # NaN compares False
-        safe = np.where(finite[:, None], arr, 0.0)  # no NaN cast to int
+        finite = (np.abs(arr) <= _F32_MAX).all(1)  # NaN compares False
+        safe = arr if finite.all() else np.where(finite[:, None], arr, 0.0)  # no NaN cast to int
         dets = Detections.from_array(safe)
+        finite &= np.isfinite(dets.scores)  # NaN for a class that is not an integer
     b = dets.boxes
-    finite &= np.isfinite(b).all(1) & np.isfinite(dets.scores)
     valid = finite & (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
-    index = np.flatnonzero(valid).astype(np.int64)
+    index = valid.nonzero()[0].astype(np.int64, copy=False)
     if len(index) < len(valid):
         bad = np.flatnonzero(~valid)
         warnings.warn(
@@ -246,17 +249,26 @@ class Tracker:
             if frame is None:
                 raise StcmotError("camera motion compensation needs the frame: update(dets, frame)")
             warp = self.cmc.estimate(frame, dets.boxes)
-        if self.per_class:
-            keys = sorted(set(self._pools) | set(np.unique(dets.classes).tolist()))
-        else:
-            keys = [0]
+        if not self.per_class:  # one pool, every detection
+            pool = self._pools.get(0)
+            if pool is None:
+                pool = self._pools[0] = self._new_pool()
+            tracks = self._step(pool, dets, warp)
+            if len(index) and index[-1] != len(index) - 1:  # rows were dropped: input rows
+                local = tracks.det_index
+                mapped = np.where(local >= 0, index[np.clip(local, 0, None)], -1)
+                tracks = Tracks(
+                    tracks.boxes, tracks.ids, tracks.scores, tracks.classes, mapped.astype(np.int64)
+                )
+            return self._filter_output(tracks)
+        keys = sorted(set(self._pools) | set(np.unique(dets.classes).tolist()))
         parts = []
         for key in keys:
-            sel = np.flatnonzero(dets.classes == key) if self.per_class else np.arange(len(dets))
+            sel = (dets.classes == key).nonzero()[0]
             pool = self._pools.get(key)
             if pool is None:
                 pool = self._pools[key] = self._new_pool()
-            out = self._step(pool, dets.take(sel) if self.per_class else dets, warp)
+            out = self._step(pool, dets.take(sel), warp)
             local = out.det_index
             mapped = np.where(
                 local >= 0, index[sel[np.clip(local, 0, None)]] if len(sel) else -1, -1
@@ -264,7 +276,7 @@ class Tracker:
             parts.append(
                 Tracks(out.boxes, out.ids, out.scores, out.classes, mapped.astype(np.int64))
             )
-            if self.per_class and len(pool) == 0:
+            if len(pool) == 0:
                 del self._pools[key]
         tracks = Tracks.concat(parts)
         return self._filter_output(tracks)
@@ -291,6 +303,11 @@ class Tracker:
         raise NotImplementedError
 
     def _filter_output(self, tracks: Tracks) -> Tracks:
+        if self.min_box_area is None and self.max_aspect_ratio is None:
+            ids = tracks.ids
+            if len(ids) < 2 or (ids[1:] > ids[:-1]).all():  # one pool's rows: already by id
+                return tracks
+            return tracks.take(np.argsort(ids, kind="stable"))
         b = tracks.boxes.astype(np.float64)
         w, h = b[:, 2] - b[:, 0], b[:, 3] - b[:, 1]
         keep = np.ones(len(tracks), bool)

@@ -3,17 +3,20 @@ BYTETracker of ifzhang/ByteTrack (``mode="iou"``), vectorized over tracks and de
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
-from stcmot.trackers import TRACKERS
+from stcmot.trackers import TRACKERS, matching
 from stcmot.trackers.base import Tracker, Tracks, TrackStore
 from stcmot.trackers.cmc import warp_states
 from stcmot.trackers.kalman import XYAHKalmanFilter, xyah_to_xyxy, xyxy_to_xyah
 from stcmot.trackers.matching import (
     candidate_pairs,
     cosine_distance,
+    dense_assignment,
     iou_matrix,
     sparse_assignment,
 )
@@ -208,8 +211,23 @@ class ByteTrack(Tracker):
         return block
 
     def _match(self, cost_block, n_rows, n_cols, thresh):
+        if not n_rows or not n_cols:
+            return np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols)
+        if n_rows * n_cols <= matching.DENSE_LIMIT:  # one block: no candidate triples
+            return dense_assignment(cost_block(0, n_rows), thresh)
         r, c, v = candidate_pairs(n_rows, n_cols, cost_block, thresh)
         return sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh)
+
+    def _iou_match(self, frame: _Frame, rows, cols, thresh, fuse):
+        """Match pool rows to detection rows on ``1 - IoU`` (``1 - IoU * score`` if fuse)."""
+        scores = frame.scores[cols] if fuse else None
+        if not len(rows) or not len(cols):
+            return np.zeros((0, 2), np.int64), np.arange(len(rows)), np.arange(len(cols))
+        if frame.iou is not None:  # a small frame: the IoU of every pair is already there
+            iou = frame.iou[rows[:, None], cols]
+            return dense_assignment(1.0 - (iou if scores is None else iou * scores), thresh)
+        cost = self._iou_cost(frame.track_boxes[rows], frame.boxes[cols], scores)
+        return self._match(cost, len(rows), len(cols), thresh)
 
     def _update_matched(self, pool, rows, det_rows, dets, meas):
         """Kalman update (ByteTrack ``update``/``re_activate``) of pool rows with detections."""
@@ -218,8 +236,9 @@ class ByteTrack(Tracker):
         pool["mean"][rows], pool["cov"][rows] = self.kf.update(
             pool["mean"][rows], pool["cov"][rows], meas[det_rows]
         )
-        pool["blacklisted"][rows] |= pool["state"][rows] == EXPIRED
-        pool["state"][rows] = TRACKED
+        state = pool["state"]
+        pool["blacklisted"][rows] |= state[rows] == EXPIRED
+        state[rows] = TRACKED
         pool["activated"][rows] = True
         pool["score"][rows] = dets.scores[det_rows]
         pool["cls"][rows] = dets.classes[det_rows]
@@ -233,61 +252,76 @@ class ByteTrack(Tracker):
 
     def _step(self, pool: TrackStore, dets: Detections, warp: np.ndarray | None) -> Tracks:
         f = self.frame_id
+        if not len(pool) and not len(dets):
+            return Tracks.empty()
         if self.mode == "reid" and dets.embeddings is None:  # only an empty frame gets here
             dets = Detections(dets.boxes, dets.scores, dets.classes, np.zeros((0, 1), np.float32))
         scores = dets.scores
-        meas = xyxy_to_xyah(dets.boxes)  # (N, 4) float64
         boxes = dets.boxes.astype(np.float64)
-        high = np.flatnonzero(scores > self.track_thresh)
-        low = np.flatnonzero((scores > self.low_thresh) & (scores < self.track_thresh))
+        meas = xyxy_to_xyah(boxes)  # (N, 4)
+        high = (scores > self.track_thresh).nonzero()[0]
+        low = ((scores > self.low_thresh) & (scores < self.track_thresh)).nonzero()[0]
         pool["det"][:] = -1
         state0 = pool["state"].copy()
-        unconfirmed = np.flatnonzero((state0 == TRACKED) & ~pool["activated"])
-        strack_pool = np.flatnonzero(((state0 == TRACKED) & pool["activated"]) | (state0 >= LOST))
+        tracked0 = state0 == TRACKED
+        is_unconfirmed = tracked0 & ~pool["activated"]
+        unconfirmed = is_unconfirmed.nonzero()[0]
+        strack_pool = (~is_unconfirmed).nonzero()[0]  # activated tracked, lost and expired
 
         # Predict tracked and lost tracks (not the unconfirmed ones, as official); a lost
         # track's height velocity is zeroed first.
-        if len(strack_pool):
+        if len(strack_pool) == len(pool) > 0:  # every track: in place, no gather
+            pool["mean"][~tracked0, 7] = 0.0
+            pool["mean"], pool["cov"] = self.kf.predict(pool["mean"], pool["cov"])
+        elif len(strack_pool):
             mean, cov = pool["mean"][strack_pool], pool["cov"][strack_pool]
-            mean[state0[strack_pool] != TRACKED, 7] = 0.0
+            mean[~tracked0[strack_pool], 7] = 0.0
             pool["mean"][strack_pool], pool["cov"][strack_pool] = self.kf.predict(mean, cov)
         if warp is not None and len(pool):
             pool["mean"], pool["cov"] = warp_states(pool["mean"], pool["cov"], warp, "xyah")
-        track_boxes = xyah_to_xyxy(pool["mean"])  # (T, 4) predicted boxes
+        frame = _Frame(xyah_to_xyxy(pool["mean"]), boxes, scores)
+        if len(pool) * len(dets) <= matching.DENSE_LIMIT:
+            frame.iou = iou_matrix(frame.track_boxes, frame.boxes, plus_one=self.iou_plus_one)
+
+        # The stages below only read the predicted states: the Kalman updates of all matched
+        # tracks (disjoint rows) are applied together at the end.
+        matched_rows, matched_dets = [], []
 
         # Stage 1: high-score detections vs tracked + lost tracks.
         if self.mode == "iou":
-            cost = self._iou_cost(
-                track_boxes[strack_pool], boxes[high], None if self.mot20 else scores[high]
+            m, u_trk, u_det = self._iou_match(
+                frame, strack_pool, high, self.match_thresh, fuse=not self.mot20
             )
         else:
             cost = self._embedding_cost(pool, strack_pool, dets, meas, high)
-        m, u_trk, u_det = self._match(cost, len(strack_pool), len(high), self.match_thresh)
-        self._update_matched(pool, strack_pool[m[:, 0]], high[m[:, 1]], dets, meas)
+            m, u_trk, u_det = self._match(cost, len(strack_pool), len(high), self.match_thresh)
+        matched_rows.append(strack_pool[m[:, 0]])
+        matched_dets.append(high[m[:, 1]])
         r_tracked = strack_pool[u_trk]
-        r_tracked = r_tracked[state0[r_tracked] == TRACKED]  # lost tracks wait for stage 1
+        r_tracked = r_tracked[tracked0[r_tracked]]  # lost tracks wait for stage 1
         r_high = high[u_det]
 
         if self.mode == "reid":
             # Stage 2: remaining high detections vs remaining tracked tracks, 1 - IoU.
-            cost = self._iou_cost(track_boxes[r_tracked], boxes[r_high])
-            m, u_trk, u_det = self._match(cost, len(r_tracked), len(r_high), self.iou_thresh)
-            self._update_matched(pool, r_tracked[m[:, 0]], r_high[m[:, 1]], dets, meas)
+            m, u_trk, u_det = self._iou_match(frame, r_tracked, r_high, self.iou_thresh, False)
+            matched_rows.append(r_tracked[m[:, 0]])
+            matched_dets.append(r_high[m[:, 1]])
             r_tracked, r_high = r_tracked[u_trk], r_high[u_det]
 
         # Low-score stage (BYTE): low detections vs the still unmatched tracked tracks.
-        cost = self._iou_cost(track_boxes[r_tracked], boxes[low])
-        m, u_trk, _ = self._match(cost, len(r_tracked), len(low), self.low_match_thresh)
-        self._update_matched(pool, r_tracked[m[:, 0]], low[m[:, 1]], dets, meas)
+        m, u_trk, _ = self._iou_match(frame, r_tracked, low, self.low_match_thresh, False)
+        matched_rows.append(r_tracked[m[:, 0]])
+        matched_dets.append(low[m[:, 1]])
         pool["state"][r_tracked[u_trk]] = LOST  # unmatched low detections are dropped
 
         # Unconfirmed tracks (seen once) vs the remaining high detections.
         fuse = self.mode == "iou" and not self.mot20
-        cost = self._iou_cost(
-            track_boxes[unconfirmed], boxes[r_high], scores[r_high] if fuse else None
+        m, u_unc, u_det = self._iou_match(frame, unconfirmed, r_high, self.unconfirmed_thresh, fuse)
+        matched_rows.append(unconfirmed[m[:, 0]])
+        matched_dets.append(r_high[m[:, 1]])
+        self._update_matched(
+            pool, np.concatenate(matched_rows), np.concatenate(matched_dets), dets, meas
         )
-        m, u_unc, u_det = self._match(cost, len(unconfirmed), len(r_high), self.unconfirmed_thresh)
-        self._update_matched(pool, unconfirmed[m[:, 0]], r_high[m[:, 1]], dets, meas)
         remove = np.zeros(len(pool), bool)
         remove[unconfirmed[u_unc]] = True
         new = r_high[u_det]
@@ -296,11 +330,13 @@ class ByteTrack(Tracker):
         # Lost tracks (lost before this frame and not found) expire after max_time_lost frames;
         # expired ones not re-found go now, and re-found expired ones go as soon as lost again.
         state = pool["state"]
-        expire = (state0 == LOST) & (state == LOST) & (f - pool["frame"] > self.max_time_lost)
+        lost = state == LOST
+        expire = lost & (state0 == LOST) & (f - pool["frame"] > self.max_time_lost)
         state[expire] = EXPIRED
         remove |= (state0 == EXPIRED) & (state == EXPIRED)
-        remove |= (state0 == TRACKED) & (state == LOST) & pool["blacklisted"]
-        pool.keep(~remove)
+        remove |= tracked0 & lost & pool["blacklisted"]
+        if remove.any():
+            pool.keep(~remove)
 
         # New tracks, ids in detection order; reported at once only on the first frame.
         if len(new):
@@ -326,16 +362,16 @@ class ByteTrack(Tracker):
                 box=dets.boxes[new],
                 feat=feat,
             )
-        self._remove_duplicates(pool)
+        track_boxes = self._remove_duplicates(pool)  # (T, 4) boxes of the states kept
 
-        out = np.flatnonzero((pool["state"] == TRACKED) & pool["activated"])
-        box = xyah_to_xyxy(pool["mean"][out]) if self.output_box == "kalman" else pool["box"][out]
+        out = ((pool["state"] == TRACKED) & pool["activated"]).nonzero()[0]
+        box = track_boxes[out] if self.output_box == "kalman" else pool["box"][out]
         return Tracks(
-            np.asarray(box, np.float32),
-            pool["track_id"][out].copy(),
-            pool["score"][out].copy(),
-            pool["cls"][out].copy(),
-            pool["det"][out].copy(),
+            box.astype(np.float32),
+            pool["track_id"][out],
+            pool["score"][out],
+            pool["cls"][out],
+            pool["det"][out],
         )
 
     def _embedding_cost(self, pool, rows, dets, meas, det_rows):
@@ -356,25 +392,44 @@ class ByteTrack(Tracker):
 
         return block
 
-    def _remove_duplicates(self, pool: TrackStore) -> None:
+    def _remove_duplicates(self, pool: TrackStore) -> np.ndarray:
         """Tracked and lost tracks with IoU > 0.85: keep the one tracked for longer (official
-        ``remove_duplicate_stracks``; a tie drops the tracked one)."""
-        tracked = np.flatnonzero(pool["state"] == TRACKED)
-        lost = np.flatnonzero(pool["state"] >= LOST)
-        if not len(tracked) or not len(lost):
-            return
+        ``remove_duplicate_stracks``; a tie drops the tracked one). Returns the (T, 4) ``x1, y1,
+        x2, y2`` boxes of the states kept."""
         b = xyah_to_xyxy(pool["mean"])
-        r, c, _ = candidate_pairs(
-            len(tracked), len(lost), self._iou_cost(b[tracked], b[lost]), 0.15
-        )
+        state = pool["state"]
+        tracked = (state == TRACKED).nonzero()[0]
+        lost = (state >= LOST).nonzero()[0]
+        if not len(tracked) or not len(lost):
+            return b
+        if len(tracked) * len(lost) <= matching.DENSE_LIMIT and len(lost) <= matching.MAX_PER_ROW:
+            iou = iou_matrix(b[tracked], b[lost], plus_one=self.iou_plus_one)
+            r, c = np.nonzero(1.0 - iou < 0.15)
+        else:
+            r, c, _ = candidate_pairs(
+                len(tracked), len(lost), self._iou_cost(b[tracked], b[lost]), 0.15
+            )
         if not len(r):
-            return
+            return b
         p, q = tracked[r], lost[c]
         age = pool["frame"] - pool["start"]
         drop = np.where(age[p] > age[q], q, p)
         keep = np.ones(len(pool), bool)
         keep[drop] = False
         pool.keep(keep)
+        return b[keep]
+
+
+@dataclass
+class _Frame:
+    """One frame's association inputs: predicted track boxes (T, 4) and detection boxes (N, 4),
+    float64, detection scores (N,), and the (T, N) IoU when the frame is small enough to hold
+    it (else None: the stages compute their costs in blocks)."""
+
+    track_boxes: np.ndarray
+    boxes: np.ndarray
+    scores: np.ndarray
+    iou: np.ndarray | None = None
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:
