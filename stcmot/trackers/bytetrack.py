@@ -79,6 +79,11 @@ class ByteTrack(Tracker):
             fused embedding/motion cost).
         iou_thresh: reid stage-2 limit on ``1 - IoU`` (0.5).
         low_match_thresh: low-band stage limit on ``1 - IoU`` (iou 0.5, reid 0.4).
+        low_match_lost: the low-band stage also matches the lost tracks left after stage 1
+            (re-finding them with a low-score box), not only the tracks tracked in the previous
+            frame. False (default) is the official ByteTrack; True is what Roboflow's
+            ``trackers`` ByteTrackTracker does, and on noisy UAV streams (a quarter of the true
+            boxes with a low score) it recovers many more boxes.
         unconfirmed_thresh: limit for tracks seen once (0.7; iou mode fuses the score).
         mot20: iou mode: do not multiply IoU by the detection score (ByteTrack's ``--mot20``).
         embedding_weight: reid: weight of the cosine distance against the squared
@@ -105,6 +110,7 @@ class ByteTrack(Tracker):
         iou_thresh: float | None = None,
         low_match_thresh: float | None = None,
         unconfirmed_thresh: float | None = None,
+        low_match_lost: bool = False,
         mot20: bool | None = None,
         embedding_weight: float | None = None,
         gating_threshold: float | None = None,
@@ -153,6 +159,7 @@ class ByteTrack(Tracker):
         self.embedding_weight = p.get("embedding_weight")
         self.gating_threshold = p.get("gating_threshold")
         self.feature_momentum = p.get("feature_momentum")
+        self.low_match_lost = bool(low_match_lost)
         self.track_buffer = int(track_buffer)
         self.frame_rate = float(frame_rate)
         self.max_time_lost = int(self.frame_rate / 30.0 * self.track_buffer)  # frames
@@ -298,7 +305,9 @@ class ByteTrack(Tracker):
         matched_rows.append(strack_pool[m[:, 0]])
         matched_dets.append(high[m[:, 1]])
         r_tracked = strack_pool[u_trk]
-        r_tracked = r_tracked[tracked0[r_tracked]]  # lost tracks wait for stage 1
+        # lost tracks wait for stage 1 of the next frame (official), or try the low band too
+        r_lost = r_tracked[~tracked0[r_tracked]] if self.low_match_lost else None
+        r_tracked = r_tracked[tracked0[r_tracked]]
         r_high = high[u_det]
 
         if self.mode == "reid":
@@ -308,11 +317,16 @@ class ByteTrack(Tracker):
             matched_dets.append(r_high[m[:, 1]])
             r_tracked, r_high = r_tracked[u_trk], r_high[u_det]
 
-        # Low-score stage (BYTE): low detections vs the still unmatched tracked tracks.
-        m, u_trk, _ = self._iou_match(frame, r_tracked, low, self.low_match_thresh, False)
-        matched_rows.append(r_tracked[m[:, 0]])
+        # Low-score stage (BYTE): low detections vs the still unmatched tracked tracks (and,
+        # with low_match_lost, the lost ones, in pool order).
+        rows = np.sort(np.concatenate([r_tracked, r_lost])) if self.low_match_lost else r_tracked
+        m, u_trk, _ = self._iou_match(frame, rows, low, self.low_match_thresh, False)
+        matched_rows.append(rows[m[:, 0]])
         matched_dets.append(low[m[:, 1]])
-        pool["state"][r_tracked[u_trk]] = LOST  # unmatched low detections are dropped
+        unmatched = rows[u_trk]
+        if self.low_match_lost:
+            unmatched = unmatched[tracked0[unmatched]]  # lost and expired ones stay so
+        pool["state"][unmatched] = LOST  # unmatched low detections are dropped
 
         # Unconfirmed tracks (seen once) vs the remaining high detections.
         fuse = self.mode == "iou" and not self.mot20

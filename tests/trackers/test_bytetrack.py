@@ -164,8 +164,15 @@ def ref_linear_assignment(cost, thresh):
 
 class RefBYTETracker:
     def __init__(
-        self, track_thresh=0.5, track_buffer=30, match_thresh=0.8, mot20=False, frame_rate=30
+        self,
+        track_thresh=0.5,
+        track_buffer=30,
+        match_thresh=0.8,
+        mot20=False,
+        frame_rate=30,
+        low_match_lost=False,
     ):
+        self.low_match_lost = low_match_lost  # not official: the low stage also tries lost ones
         self.tracked, self.lost = [], []
         self.frame_id = 0
         self.track_thresh, self.match_thresh, self.mot20 = track_thresh, match_thresh, mot20
@@ -210,11 +217,12 @@ class RefBYTETracker:
                 t.re_activate(dets[idet], self.frame_id)
                 refind.append(t)
         dets2 = [mk(b, s) for b, s in zip(bboxes[second], scores[second], strict=True)]
-        r_tracked = [pool[i] for i in u_track if pool[i].state == R_TRACKED]
+        r_tracked = [pool[i] for i in u_track if self.low_match_lost or pool[i].state == R_TRACKED]
         matches, u_track, _ = ref_linear_assignment(iou_distance(r_tracked, dets2), 0.5)
         for it, idet in matches:
-            r_tracked[it].update(dets2[idet], self.frame_id)
-            activated.append(r_tracked[it])
+            t = r_tracked[it]
+            (activated if t.state == R_TRACKED else refind).append(t)
+            t.update(dets2[idet], self.frame_id)
         for it in u_track:
             t = r_tracked[it]
             if t.state != R_LOST:
@@ -308,6 +316,33 @@ def test_iou_mode_matches_reference_synthetic(kwargs):
     ours = {k: v for k, v in kwargs.items()}
     n = _compare(frames, kwargs, ours)
     assert n > 300
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"track_buffer": 5}])
+def test_low_match_lost_matches_reference(kwargs):
+    """The opt-in low_match_lost against the reference with the same change (lost tracks in
+    the low-score stage)."""
+    frames = synthetic_detections(150, 20, seed=7)
+    n = _compare(frames, {**kwargs, "low_match_lost": True}, {**kwargs, "low_match_lost": True})
+    assert n > 300
+
+
+@pytest.mark.parametrize("mode", ["iou", "reid"])
+def test_low_match_lost_refinds_a_lost_track_with_a_low_score_box(mode):
+    emb = np.array([[1.0, 0, 0]], np.float32)
+
+    def frame(score):
+        return Detections.from_array(np.array([[100, 100, 140, 180, score, 0]], float), emb)
+
+    seq = [frame(0.9)] * 4 + [Detections.empty(3)] + [frame(0.3)] * 2 + [frame(0.9)]
+    official = build("bytetrack", mode=mode)
+    lost_too = build("bytetrack", mode=mode, low_match_lost=True)
+    got_official = [official.update(d).ids.tolist() for d in seq]
+    got_lost_too = [lost_too.update(d).ids.tolist() for d in seq]
+    # lost at frame 5; the low-score boxes of frames 6-7 re-find it only with the option
+    assert got_official[4:] == [[], [], [], [1]]
+    assert got_lost_too[4:] == [[], [1], [1], [1]]
+    assert official.low_match_lost is False  # official by default
 
 
 def test_buffer_scales_with_frame_rate():
