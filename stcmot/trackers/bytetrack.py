@@ -18,6 +18,7 @@ from stcmot.trackers.matching import (
     cosine_distance,
     dense_assignment,
     iou_matrix,
+    iou_pairs,
     sparse_assignment,
 )
 
@@ -30,6 +31,7 @@ TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
 # next frame and counts as lost in the duplicate check. A track re-found that way is in the
 # removed list for good: the next time it is lost it is dropped at once.
 EXPIRED = 3
+DENSE_FRAME = 1 << 15  # frames with up to this many track-detection pairs: one dense IoU matrix
 
 # Defaults per mode. iou: ifzhang/ByteTrack BYTETracker and its demo arguments; reid: the STCMOT
 # (= FairMOT/MCMOT byte) tracker, official-code.md 5.3 and rows 31-34 of the decision table.
@@ -233,6 +235,10 @@ class ByteTrack(Tracker):
         if frame.iou is not None:  # a small frame: the IoU of every pair is already there
             iou = frame.iou[rows[:, None], cols]
             return dense_assignment(1.0 - (iou if scores is None else iou * scores), thresh)
+        if frame.pairs is not None and thresh <= 1.0:  # a pair without overlap costs 1
+            matched = _sparse_match(frame, rows, cols, scores, thresh)
+            if matched is not None:
+                return matched
         cost = self._iou_cost(frame.track_boxes[rows], frame.boxes[cols], scores)
         return self._match(cost, len(rows), len(cols), thresh)
 
@@ -287,8 +293,10 @@ class ByteTrack(Tracker):
         if warp is not None and len(pool):
             pool["mean"], pool["cov"] = warp_states(pool["mean"], pool["cov"], warp, "xyah")
         frame = _Frame(xyah_to_xyxy(pool["mean"]), boxes, scores)
-        if len(pool) * len(dets) <= matching.DENSE_LIMIT:
+        if len(pool) * len(dets) <= DENSE_FRAME:
             frame.iou = iou_matrix(frame.track_boxes, frame.boxes, plus_one=self.iou_plus_one)
+        else:  # the overlapping pairs only (None if too many: then costs in blocks per stage)
+            frame.pairs = iou_pairs(frame.track_boxes, frame.boxes, plus_one=self.iou_plus_one)
 
         # The stages below only read the predicted states: the Kalman updates of all matched
         # tracks (disjoint rows) are applied together at the end.
@@ -416,10 +424,17 @@ class ByteTrack(Tracker):
         lost = (state >= LOST).nonzero()[0]
         if not len(tracked) or not len(lost):
             return b
-        if len(tracked) * len(lost) <= matching.DENSE_LIMIT and len(lost) <= matching.MAX_PER_ROW:
+        cap, r = matching.MAX_PER_ROW, None
+        if len(tracked) * len(lost) <= matching.DENSE_LIMIT and len(lost) <= cap:
             iou = iou_matrix(b[tracked], b[lost], plus_one=self.iou_plus_one)
             r, c = np.nonzero(1.0 - iou < 0.15)
-        else:
+        elif (pairs := iou_pairs(b[tracked], b[lost], plus_one=self.iou_plus_one)) is not None:
+            r, c, iou = pairs
+            dup = 1.0 - iou < 0.15
+            r, c = r[dup], c[dup]
+            if len(r) and np.bincount(r).max() > cap:  # candidate_pairs keeps a row's cheapest
+                r = None
+        if r is None:
             r, c, _ = candidate_pairs(
                 len(tracked), len(lost), self._iou_cost(b[tracked], b[lost]), 0.15
             )
@@ -444,6 +459,27 @@ class _Frame:
     boxes: np.ndarray
     scores: np.ndarray
     iou: np.ndarray | None = None
+    pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # iou_pairs(), large frames
+
+
+def _sparse_match(frame: _Frame, rows, cols, scores, thresh):
+    """A stage's assignment from the frame's overlapping pairs: the candidates (and order) of
+    candidate_pairs, or None when a row has more than MAX_PER_ROW of them (candidate_pairs
+    keeps its cheapest: the caller takes that path)."""
+    r, c, iou = frame.pairs
+    row_at = np.full(len(frame.track_boxes), -1)
+    row_at[rows] = np.arange(len(rows))
+    col_at = np.full(len(frame.boxes), -1)
+    col_at[cols] = np.arange(len(cols))
+    lr, lc = row_at[r], col_at[c]  # rows and cols ascending: still row-major
+    sel = (lr >= 0) & (lc >= 0)
+    lr, lc, iou = lr[sel], lc[sel], iou[sel]
+    cost = 1.0 - (iou if scores is None else iou * scores[lc])
+    ok = cost < thresh
+    lr, lc, cost = lr[ok], lc[ok], cost[ok]
+    if len(lr) and np.bincount(lr).max() > matching.MAX_PER_ROW:
+        return None
+    return sparse_assignment(lr, lc, cost, (len(rows), len(cols)), fill=thresh)
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:

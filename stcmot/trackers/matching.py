@@ -25,6 +25,7 @@ __all__ = [
     "DENSE_LIMIT",
     "MAX_PER_ROW",
     "iou_matrix",
+    "iou_pairs",
     "cosine_distance",
     "candidate_pairs",
     "sparse_assignment",
@@ -63,6 +64,62 @@ def iou_matrix(a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> np.ndarr
     out = np.zeros(inter.shape)
     np.divide(inter, union, out=out, where=inter > 0)
     return out
+
+
+def iou_pairs(
+    a: np.ndarray, b: np.ndarray, plus_one: bool = False, max_pairs: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """The pairs of boxes a (N, 4) and b (M, 4) that overlap, without an (N, M) matrix.
+
+    A sweep along x (b sorted by ``x1``) lists the pairs whose x ranges can overlap; their IoU
+    is computed with :func:`iou_matrix`'s arithmetic, so every value is the one it gives.
+
+    Returns:
+        ``(rows, cols, iou)``: (K,) int64, int64, float64, every pair with IoU > 0, row-major
+        (the order of :func:`candidate_pairs`); or None when the sweep would list more than
+        ``max_pairs`` pairs (default :data:`BLOCK`; e.g. boxes all in one column) or a
+        coordinate is not finite: use :func:`iou_matrix` in blocks then.
+    """
+    a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+    b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+    n, m = len(a), len(b)
+    if not n or not m:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        return None
+    off = 1.0 if plus_one else 0.0
+    # widen the x window by a margin far above the rounding of the differences below, so that
+    # no pair that iou_matrix finds overlapping is missed
+    margin = 1.0 + 1e-6 * max(np.abs(a).max(), np.abs(b).max())
+    order = np.argsort(b[:, 0], kind="stable")
+    b_x1 = b[order, 0]
+    widest = max(float((b[:, 2] - b[:, 0]).max()), 0.0)
+    lo = np.searchsorted(b_x1, a[:, 0] - (off + margin + widest), "left")
+    hi = np.searchsorted(b_x1, a[:, 2] + (off + margin), "right")
+    counts = np.maximum(hi - lo, 0)
+    k = int(counts.sum())
+    if k > (BLOCK if max_pairs is None else max_pairs):
+        return None
+    rows = np.repeat(np.arange(n), counts)
+    cols = order[np.arange(k) + np.repeat(lo - (np.cumsum(counts) - counts), counts)]
+    pa, pb = a[rows], b[cols]
+    iw = np.minimum(pa[:, 2], pb[:, 2])
+    iw -= np.maximum(pa[:, 0], pb[:, 0])
+    ih = np.minimum(pa[:, 3], pb[:, 3])
+    ih -= np.maximum(pa[:, 1], pb[:, 1])
+    if off:
+        iw += off
+        ih += off
+    inter = np.maximum(iw, 0.0, out=iw)
+    inter *= np.maximum(ih, 0.0, out=ih)
+    hit = inter > 0
+    rows, cols, inter = rows[hit], cols[hit], inter[hit]
+    wh_a, wh_b = a[:, 2:] - a[:, :2] + off, b[:, 2:] - b[:, :2] + off
+    union = np.add((wh_a[:, 0] * wh_a[:, 1])[rows], (wh_b[:, 0] * wh_b[:, 1])[cols])
+    union -= inter
+    iou = inter / union
+    key = np.argsort(rows * m + cols, kind="stable")  # row-major
+    return rows[key], cols[key], iou[key]
 
 
 def cosine_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -139,6 +196,11 @@ def sparse_assignment(
     n_rows, n_cols = shape
     if len(rows) == 0:
         return np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols)
+    per_row, per_col = np.bincount(rows, minlength=n_rows), np.bincount(cols, minlength=n_cols)
+    if per_row.max() == 1 and per_col.max() == 1:  # lone pairs only: all of them are taken
+        order = np.argsort(rows)
+        m = np.stack([rows[order], cols[order]], axis=1).astype(np.int64)
+        return m, (per_row == 0).nonzero()[0], (per_col == 0).nonzero()[0]
     ur, ri = np.unique(rows, return_inverse=True)
     uc, ci = np.unique(cols, return_inverse=True)
     if len(ur) * len(uc) <= DENSE_LIMIT:  # small: one dense problem over the involved rows/cols

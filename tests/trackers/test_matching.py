@@ -118,3 +118,38 @@ def test_dense_assignment_of_a_large_problem_uses_the_components(monkeypatch):
     cost = np.array([[0.1, 0.2, 0.9], [0.2, 0.1, 0.9], [0.9, 0.9, 0.3]])
     m, um_r, um_c = matching.dense_assignment(cost, 0.5)
     assert m.tolist() == [[0, 0], [1, 1], [2, 2]] and not len(um_r) and not len(um_c)
+
+
+@pytest.mark.parametrize("plus_one", [False, True])
+@pytest.mark.parametrize("seed", range(6))
+def test_iou_pairs_are_the_overlapping_entries_of_iou_matrix(seed, plus_one):
+    rng = np.random.default_rng(seed)
+    n, m = rng.integers(0, 60, 2)
+    scale = [1.0, 1e3, 1e6][seed % 3]
+    xy = rng.uniform(0, 10, (n + m, 2)) * scale
+    wh = rng.uniform(-0.5, 3, (n + m, 2)) * scale  # some inverted boxes (predicted states)
+    boxes = np.concatenate([xy, xy + wh], axis=1)
+    a, b = boxes[:n], boxes[n:]
+    full = iou_matrix(a, b, plus_one=plus_one)
+    r, c, v = matching.iou_pairs(a, b, plus_one=plus_one)
+    want_r, want_c = np.nonzero(full > 0)
+    np.testing.assert_array_equal(r, want_r)
+    np.testing.assert_array_equal(c, want_c)
+    np.testing.assert_array_equal(v, full[want_r, want_c])  # the same bits
+    assert r.dtype == c.dtype == np.int64
+
+
+def test_iou_pairs_gives_up_on_too_many_pairs_or_non_finite_boxes():
+    column = np.array([[0.0, float(y), 10, y + 5] for y in range(40)])  # one x range
+    assert matching.iou_pairs(column, column, max_pairs=100) is None
+    assert len(matching.iou_pairs(column, column)[0]) == np.count_nonzero(
+        iou_matrix(column, column)
+    )
+    assert matching.iou_pairs(np.array([[0, 0, np.inf, 1.0]]), column) is None
+
+
+def test_sparse_assignment_takes_lone_pairs_directly():
+    rows, cols = np.array([2, 0, 1]), np.array([0, 3, 1])
+    m, um_r, um_c = matching.sparse_assignment(rows, cols, np.array([0.1, 0.2, 0.3]), (4, 4), 0.5)
+    assert m.tolist() == [[0, 3], [1, 1], [2, 0]]
+    assert um_r.tolist() == [3] and um_c.tolist() == [2]
