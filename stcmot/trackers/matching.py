@@ -2,8 +2,10 @@
 
 Costs are computed in row blocks of at most ``BLOCK`` entries and kept only where they can
 match (cost below the threshold), so a frame with 10,000 tracks and 10,000 boxes never holds a
-dense 10,000 x 10,000 matrix. The assignment is then solved per connected component of the
-candidate graph; that is exact, because a pair above the limit is never matched.
+dense 10,000 x 10,000 matrix (:func:`iou_pairs` lists the overlapping pairs of such a frame
+directly, when they are not too many). The assignment is then solved per connected component
+of the candidate graph; that is exact, because a pair above the limit is never matched.
+Small problems take :func:`dense_assignment`, with the same result.
 
 Two bounds keep pathological frames (thousands of boxes all overlapping, e.g. detections
 without NMS) linear in memory: a row keeps at most ``MAX_PER_ROW`` candidates (its cheapest;
@@ -77,8 +79,9 @@ def iou_pairs(
     Returns:
         ``(rows, cols, iou)``: (K,) int64, int64, float64, every pair with IoU > 0, row-major
         (the order of :func:`candidate_pairs`); or None when the sweep would list more than
-        ``max_pairs`` pairs (default :data:`BLOCK`; e.g. boxes all in one column) or a
-        coordinate is not finite: use :func:`iou_matrix` in blocks then.
+        ``max_pairs`` pairs (default ``BLOCK // 4``: temporaries of about a block's
+        :func:`iou_matrix`; e.g. boxes all in one column) or a coordinate is not finite: use
+        :func:`iou_matrix` in blocks then.
     """
     a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
     b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
@@ -98,7 +101,7 @@ def iou_pairs(
     hi = np.searchsorted(b_x1, a[:, 2] + (off + margin), "right")
     counts = np.maximum(hi - lo, 0)
     k = int(counts.sum())
-    if k > (BLOCK if max_pairs is None else max_pairs):
+    if k > (BLOCK // 4 if max_pairs is None else max_pairs):
         return None
     rows = np.repeat(np.arange(n), counts)
     cols = order[np.arange(k) + np.repeat(lo - (np.cumsum(counts) - counts), counts)]

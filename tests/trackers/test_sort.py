@@ -165,6 +165,15 @@ def test_sort_matches_reference_synthetic(kwargs):
     assert _compare(synthetic_detections(120, 15, seed=5), **kwargs) > 200
 
 
+def test_sort_matches_reference_on_the_overlapping_pairs_path(monkeypatch):
+    """Large frames take iou_pairs instead of blocks of iou_matrix: the same association."""
+    from stcmot.trackers import sort
+
+    monkeypatch.setattr(sort, "DENSE_FRAME", 0)
+    assert _compare(synthetic_detections(120, 15, seed=5)) > 200
+    assert _compare(synthetic_detections(120, 15, seed=6), max_age=10, min_hits=2) > 200
+
+
 def test_first_frames_rule_and_min_hits():
     t = build("sort")  # max_age 1, min_hits 3
     box = np.array([[10, 10, 50, 50, 0.9]])
