@@ -227,7 +227,9 @@ class ByteTrack(Tracker):
         r, c, v = candidate_pairs(n_rows, n_cols, cost_block, thresh)
         return sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh)
 
-    def _iou_match(self, frame: _Frame, rows, cols, thresh, fuse):
+    def _iou_match(
+        self, frame: _Frame, rows: np.ndarray, cols: np.ndarray, thresh: float, fuse: bool
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Match pool rows to detection rows on ``1 - IoU`` (``1 - IoU * score`` if fuse)."""
         scores = frame.scores[cols] if fuse else None
         if not len(rows) or not len(cols):
@@ -452,8 +454,9 @@ class ByteTrack(Tracker):
 @dataclass
 class _Frame:
     """One frame's association inputs: predicted track boxes (T, 4) and detection boxes (N, 4),
-    float64, detection scores (N,), and the (T, N) IoU when the frame is small enough to hold
-    it (else None: the stages compute their costs in blocks)."""
+    float64, detection scores (N,); the (T, N) IoU of a small frame (``DENSE_FRAME`` pairs at
+    most), else the overlapping pairs (:func:`~stcmot.trackers.matching.iou_pairs`; None if
+    too many: the stages then compute their costs in blocks)."""
 
     track_boxes: np.ndarray
     boxes: np.ndarray
@@ -462,7 +465,9 @@ class _Frame:
     pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # iou_pairs(), large frames
 
 
-def _sparse_match(frame: _Frame, rows, cols, scores, thresh):
+def _sparse_match(
+    frame: _Frame, rows: np.ndarray, cols: np.ndarray, scores: np.ndarray | None, thresh: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
     """A stage's assignment from the frame's overlapping pairs: the candidates (and order) of
     candidate_pairs, or None when a row has more than MAX_PER_ROW of them (candidate_pairs
     keeps its cheapest: the caller takes that path)."""
