@@ -205,6 +205,13 @@ def entries(only: set[str] | None) -> tuple[list[Entry], list[str]]:
     found = [
         _ours("bytetrack iou", "bytetrack", "bytetrack", mode="iou"),
         _ours("bytetrack iou per_class", "bytetrack", "bytetrack", mode="iou", per_class=True),
+        _ours(
+            "bytetrack iou low_match_lost",
+            "bytetrack",
+            "bytetrack",
+            mode="iou",
+            low_match_lost=True,
+        ),
         _ours("sort", "sort", "sort"),
     ]
     missing = []
@@ -339,28 +346,41 @@ def main(argv=None) -> int:
             )
         print(
             table(
-                ["tracker", "version", "frames/s", "boxes/s", "x time of fastest", "MOTA",
-                 "IDF1", "IDs", "FP", "FN"],
+                [
+                    "tracker",
+                    "version",
+                    "frames/s",
+                    "boxes/s",
+                    "x time of fastest",
+                    "MOTA",
+                    "IDF1",
+                    "IDs",
+                    "FP",
+                    "FN",
+                ],
                 rows,
                 f"## Update throughput and accuracy: UAVDT {' '.join(seqs)} ({n_frames} frames, "
                 f"{n_boxes} boxes, {n_boxes / n_frames:.1f}/frame; seed {args.seed}; "
                 f"median of {args.runs} run(s))",
             )
         )
-        ours = results.get("bytetrack iou")
         peers = [r for r in results.values() if r[0].family == "bytetrack" and not r[0].ours]
-        if ours and peers:
+        for label in ("bytetrack iou", "bytetrack iou low_match_lost"):
+            ours = results.get(label)
+            if ours is None:
+                continue
+            if not peers:
+                print("\ngoal: no peer ByteTrack installed, nothing to compare (see the # lines)")
+                break
             best = min(peers, key=lambda r: r[1])
             speed = best[1] / ours[1]
             accurate = ours[2].mota >= best[2].mota and ours[2].idf1 >= best[2].idf1
             print(
-                f"\ngoal: bytetrack iou >= 3x the update throughput of the fastest peer ByteTrack "
+                f"\ngoal: {label} >= 3x the update throughput of the fastest peer ByteTrack "
                 f"({best[0].label}) with MOTA and IDF1 at least equal: {speed:.2f}x, MOTA "
                 f"{ours[2].mota:.1f} vs {best[2].mota:.1f}, IDF1 {ours[2].idf1:.1f} vs "
                 f"{best[2].idf1:.1f}: {verdict(speed >= 3 and accurate)}"
             )
-        elif ours:
-            print("\ngoal: no peer ByteTrack installed, nothing to compare (see the # lines above)")
 
     sizes = [int(s) for s in args.scaling.split(",") if s.strip()]
     if sizes:

@@ -85,6 +85,9 @@ class ModelSection:
     weights: str | None = None  # local checkpoint / pretrained file
     loss: dict = field(default_factory=dict)
     decode: dict = field(default_factory=dict)
+    # fit/validate/test run the network on channels-last (NHWC) tensors: the faster layout of
+    # oneDNN (CPU) and cuDNN convolutions, about 1.25x per training step with bf16 on this CPU
+    channels_last: bool = False
 
 
 @dataclass

@@ -191,12 +191,26 @@ def cmd_track(args) -> int:
             "tracker": {"name": "bytetrack", "mode": "iou"},
         }
     overrides = list(args.overrides)
+    if net is not None:
+        # a trained network's architecture is fixed: only its decode settings can change
+        fixed = [
+            o.split("=", 1)[0]
+            for o in overrides
+            if o.startswith("model.") and not o.startswith("model.decode")
+        ]
+        if fixed:
+            raise StcmotError(
+                f"{fixed[0]}: the checkpoint fixes the network; when tracking only "
+                "model.decode.* (top_k, score_threshold, one_per_location) can be overridden"
+            )
     if args.tracker:
         overrides.insert(0, f"tracker={{name: {args.tracker}}}")
     cfg = load_recipe(base, overrides, plugins=("trackers",), check_trainer=False)
     from omegaconf import OmegaConf
 
     recipe = OmegaConf.to_container(cfg, resolve=True)
+    if net is not None:
+        net.configure_decode(recipe["model"].get("decode") or {})
     made: list[Path] = []
 
     def out() -> Path:  # the run folder is made once the first sequence is tracked

@@ -82,14 +82,23 @@ class STCMOTModule(L.LightningModule):
         self.net = net if net is not None else build_network(model, recipe["data"]["input_size"])
         self.loss = STCMOTLoss(num_ids, int(model["reid_dim"]), **dict(model.get("loss") or {}))
         self.optim_cfg = dict(recipe["optim"])
+        self.channels_last = bool(model.get("channels_last", False))
         self.val_threshold = 0.4  # official high-score band
         self._val_counts = [0, 0, 0]
 
     def forward(self, prev_images, cur_images):
         return self.net(prev_images, cur_images)
 
+    def setup(self, stage: str) -> None:
+        if self.channels_last:  # parameters keep the layout when a checkpoint is loaded
+            self.net.to(memory_format=torch.channels_last)
+
+    def _images(self, frame) -> torch.Tensor:
+        image = frame["image"]
+        return image.contiguous(memory_format=torch.channels_last) if self.channels_last else image
+
     def _step(self, batch, with_id: bool):
-        prev_out, cur_out = self.net(batch["prev"]["image"], batch["cur"]["image"])
+        prev_out, cur_out = self.net(self._images(batch["prev"]), self._images(batch["cur"]))
         loss, terms = self.loss(prev_out, cur_out, batch, with_id=with_id)
         return loss, terms, cur_out
 
@@ -122,7 +131,14 @@ class STCMOTModule(L.LightningModule):
         self.log_dict(
             {f"val/{k}": v for k, v in terms.items() if k != "id"}, batch_size=b, sync_dist=True
         )
-        out = decode(cur_out["hm"], cur_out["wh"], cur_out["reg"], None, top_k=self.net.top_k)
+        out = decode(
+            cur_out["hm"],
+            cur_out["wh"],
+            cur_out["reg"],
+            None,
+            top_k=self.net.top_k,
+            one_per_location=self.net.one_per_location,
+        )
         counts = match_counts(
             out.boxes, out.scores, out.classes, target_boxes(batch["cur"]), self.val_threshold
         )

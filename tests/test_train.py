@@ -142,6 +142,22 @@ def test_track_from_the_checkpoint_and_eval(trained, capsys):
     assert "OVERALL" in capsys.readouterr().out
 
 
+def test_track_overrides_change_the_decode_not_the_network(trained, tmp_path, capsys):
+    tmp, run = trained
+    ckpt = str(run / "checkpoints" / "last.ckpt")
+    common = ["track", "--ckpt", ckpt, "--source", str(tmp / "data" / "val"), "--no-progress"]
+    out = tmp_path / "few"
+    assert (
+        main([*common, "--out", str(out), "model.decode={top_k: 2, one_per_location: true}"]) == 0
+    )
+    assert (out / "synth_0000.txt").is_file()
+    capsys.readouterr()
+    assert main([*common, "--out", str(tmp_path / "bad"), "model.head_conv=8"]) == 2
+    err = capsys.readouterr().err
+    assert "model.head_conv: the checkpoint fixes the network" in err
+    assert not (tmp_path / "bad").exists()
+
+
 def test_track_video_outputs(trained, tmp_path):
     import cv2
 
@@ -319,3 +335,56 @@ def test_nonfinite_loss_stops_or_skips(tmp_path):
         module("stop").training_step(batch, 0)
     with pytest.warns(UserWarning, match="batch skipped"):
         assert module("skip").training_step(batch, 0) is None
+
+
+def test_channels_last_gives_the_same_loss_and_gradients(tmp_path):
+    # model.channels_last runs the network on NHWC tensors (a speed option): same numbers
+    from omegaconf import OmegaConf
+
+    from stcmot.config import load_recipe
+    from stcmot.lit import STCMOTModule
+
+    def module(channels_last):
+        cfg = load_recipe(
+            "synthetic",
+            [
+                "model.backbone={name: tiny}",
+                "model.head_conv=16",
+                "data.input_size=[64,96]",
+                f"model.channels_last={channels_last}",
+            ],
+        )
+        torch.manual_seed(0)
+        m = STCMOTModule(OmegaConf.to_container(cfg), [3] * 10)
+        m.setup("fit")
+        return m
+
+    k = 8
+    g = torch.Generator().manual_seed(1)
+    frame = {
+        "image": torch.rand((2, 3, 64, 96), generator=g),
+        "hm": torch.zeros(2, 10, 16, 24),
+        "wh": torch.full((2, k, 2), 3.0),
+        "reg": torch.full((2, k, 2), 0.5),
+        "ind": torch.arange(2 * k).reshape(2, k) * 7,
+        "mask": torch.ones(2, k, dtype=torch.uint8),
+        "ids": torch.arange(2 * k).reshape(2, k) % 3,
+        "cls": torch.arange(2 * k).reshape(2, k) % 10,
+        "ignore": torch.zeros(2, 16, 24),
+    }
+    frame["hm"][:, 3, 5, 7] = 1.0
+    batch = {"prev": frame, "cur": frame}
+    plain, nhwc = module(False), module(True)
+    conv = next(p for p in nhwc.net.parameters() if p.dim() == 4)
+    assert conv.is_contiguous(memory_format=torch.channels_last) and not conv.is_contiguous()
+    losses, grads = [], []
+    for m in (plain, nhwc):
+        loss = m.training_step(batch, 0)
+        loss.backward()
+        losses.append(loss.detach())
+        grads.append(
+            torch.cat([p.grad.reshape(-1) for p in m.net.parameters() if p.grad is not None])
+        )
+    assert torch.isfinite(losses[0])
+    torch.testing.assert_close(losses[1], losses[0], rtol=1e-5, atol=1e-5)
+    torch.testing.assert_close(grads[1], grads[0], rtol=1e-4, atol=1e-5)

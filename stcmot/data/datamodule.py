@@ -53,19 +53,20 @@ class PairDataModule(L.LightningDataModule):
         synth = self.cfg.get("synth")
         if not synth:
             return
-        from stcmot.data.synth import SynthConfig, synthesize
+        from stcmot.data.synth import SynthConfig, ensure_synthesized
 
         base = dict(synth)
         if "size" in base:
             base["size"] = tuple(base["size"])
         for split, seed_offset in (("train", 0), ("val", 1000)):
             root = self.cfg.get(split)
-            if root and not Path(root).exists():
+            if root:
                 conf = dict(base)
                 if split == "val":  # a smaller, differently seeded validation split
                     conf["sequences"] = max(1, int(conf.get("sequences", 4)) // 4)
                 conf["seed"] = int(conf.get("seed", 0)) + seed_offset
-                synthesize(root, SynthConfig(**conf))
+                # a cache: generated on first use, again when data.synth changes
+                ensure_synthesized(root, SynthConfig(**conf))
 
     def _labelled(self, split: str) -> tuple[list[LabelledSequence], list[int]]:
         root = self.cfg.get(split)

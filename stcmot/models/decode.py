@@ -38,6 +38,7 @@ def decode(
     *,
     top_k: int = 200,
     stride: int = 4,
+    one_per_location: bool = False,
 ) -> DecodedBatch:
     """Top-K peaks over all classes and positions (one flat top-K over C*H*W).
 
@@ -48,10 +49,16 @@ def decode(
         emb: (B, D, H, W) embeddings, or None.
         top_k: K, detections per image (official 200).
         stride: input pixels per output-map pixel.
+        one_per_location: keep only the best class of each map position (official: False, a
+            position can give one detection per class, e.g. both ``car`` and ``van`` for one
+            vehicle the network finds ambiguous).
     """
     b, c, h, w = hm.shape
     k = min(top_k, c * h * w)
     heat = peak_nms(hm.sigmoid())
+    if one_per_location and c > 1:
+        best = heat.argmax(dim=1, keepdim=True)  # (B, 1, H, W); ties go to the lower class
+        heat = torch.zeros_like(heat).scatter_(1, best, heat.gather(1, best))
     scores, flat = heat.reshape(b, -1).topk(k)  # (B, K)
     classes = torch.div(flat, h * w, rounding_mode="floor")
     index = flat - classes * (h * w)  # (B, K) position on the map

@@ -32,6 +32,7 @@ class STCMOTNet(nn.Module):
         input_size: ``(height, width)`` the streaming step letterboxes frames to.
         top_k: detections kept per frame by the decode (official 200).
         score_threshold: the streaming step drops detections scoring below this.
+        one_per_location: the decode keeps only the best class of each map position.
 
     Outputs of :meth:`forward`: ``(prev, cur)`` dicts; ``prev`` has ``hm`` (B, C, h, w) logits
     and ``id`` (B, D, h, w) from the plain heads; ``cur`` has ``hm`` (refined by TDRM when
@@ -49,6 +50,7 @@ class STCMOTNet(nn.Module):
         input_size: tuple[int, int] = (608, 1088),
         top_k: int = 200,
         score_threshold: float = 0.1,
+        one_per_location: bool = False,
     ) -> None:
         super().__init__()
         self.backbone = backbone
@@ -59,7 +61,14 @@ class STCMOTNet(nn.Module):
         self.input_size = (int(input_size[0]), int(input_size[1]))
         self.top_k = int(top_k)
         self.score_threshold = float(score_threshold)
+        self.one_per_location = bool(one_per_location)
         self._prev: dict[str, Tensor] | None = None
+
+    def configure_decode(self, decode: dict) -> None:
+        """Set the decode options of a recipe's ``model.decode`` (missing keys: defaults)."""
+        self.top_k = int(decode.get("top_k", 200))
+        self.score_threshold = float(decode.get("score_threshold", 0.1))
+        self.one_per_location = bool(decode.get("one_per_location", False))
 
     # -- the two-frame forward (training, validation) -------------------------------------------
     def previous_outputs(self, fm: Tensor) -> dict[str, Tensor]:
@@ -141,7 +150,14 @@ class STCMOTNet(nn.Module):
         plain = self.previous_outputs(fm)
         cur = self.current_outputs(fm, plain if self._prev is None else self._prev, plain)
         self._prev = plain
-        out = decode(cur["hm"], cur["wh"], cur["reg"], cur["id"], top_k=self.top_k)
+        out = decode(
+            cur["hm"],
+            cur["wh"],
+            cur["reg"],
+            cur["id"],
+            top_k=self.top_k,
+            one_per_location=self.one_per_location,
+        )
         keep = out.scores[0] >= self.score_threshold
         boxes = out.boxes[0][keep].float().cpu().numpy()
         # undo the letterbox: input = s * original + t
@@ -206,7 +222,6 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
             f"unknown head slot(s) {sorted(unknown)}: the network has det, reid, tebm, tdrm",
             field="model.heads",
         )
-    decode_cfg = dict(model.get("decode") or {})
     net = STCMOTNet(
         backbone,
         built["det"],
@@ -214,9 +229,8 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
         built.get("tebm"),
         built.get("tdrm"),
         input_size=tuple(input_size),
-        top_k=int(decode_cfg.get("top_k", 200)),
-        score_threshold=float(decode_cfg.get("score_threshold", 0.1)),
     )
+    net.configure_decode(dict(model.get("decode") or {}))
     if model.get("weights"):
         from stcmot.models.checkpoints import load_network_weights
 

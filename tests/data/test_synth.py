@@ -307,3 +307,34 @@ def test_night_share_over_a_prefix():
     assert abs(sum(nights[:10]) - 3) <= 1
     assert not any(SynthConfig(night_fraction=0.0).is_night(i) for i in range(20))
     assert all(SynthConfig(night_fraction=1.0).is_night(i) for i in range(20))
+
+
+def test_ensure_synthesized_is_a_cache_keyed_on_the_config(tmp_path):
+    from stcmot.data.synth import ensure_synthesized
+    from stcmot.errors import DataWarning
+
+    root = tmp_path / "train"
+    tiny = SynthConfig(sequences=3, frames=2, size=(96, 64), seed=1)
+    assert ensure_synthesized(root, tiny) is True
+    first = _files(root)
+    assert ensure_synthesized(root, tiny) is False  # same settings: kept, byte for byte
+    assert _files(root) == first
+
+    # other settings (fewer sequences): regenerated, and the old synth_0002 does not linger
+    fewer = SynthConfig(sequences=2, frames=2, size=(96, 64), seed=2)
+    with pytest.warns(DataWarning, match="other data.synth settings: generating it again"):
+        assert ensure_synthesized(root, fewer) is True
+    assert sorted(p.name for p in (root / "sequences").iterdir()) == ["synth_0000", "synth_0001"]
+    assert json.loads((root / "synth.json").read_text())["config"]["seed"] == 2
+
+    # a killed generation (synth.json is written last): generated again
+    (root / "synth.json").unlink()
+    with pytest.warns(DataWarning, match="is incomplete"):
+        assert ensure_synthesized(root, fewer) is True
+    assert (root / "synth.json").is_file()
+
+    # a folder of the user's own data is never touched
+    own = tmp_path / "own"
+    (own / "sequences" / "street").mkdir(parents=True)
+    assert ensure_synthesized(own, tiny) is False
+    assert [p.name for p in (own / "sequences").iterdir()] == ["street"]

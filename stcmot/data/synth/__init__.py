@@ -21,6 +21,7 @@ import shutil
 import sys
 import tempfile
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -330,6 +331,46 @@ def _remove_previous(out: Path) -> None:
             p.unlink()
     (out / "synth.json").unlink(missing_ok=True)
     shutil.rmtree(out / _TMP, ignore_errors=True)
+
+
+def ensure_synthesized(out_dir: str | os.PathLike, config: SynthConfig) -> bool:
+    """Write the data set unless ``out_dir`` already holds exactly this one (a cache).
+
+    * ``out_dir`` missing: generate it.
+    * its ``synth.json`` was written with the same config: keep it (nothing is read or
+      written).
+    * a synthetic data set of another config, or one whose writing was killed (``synth_*``
+      outputs without ``synth.json``, which is written last): its ``synth_*`` outputs are
+      deleted and it is generated again, with a :class:`~stcmot.errors.DataWarning`.
+    * a folder without ``synth_*`` outputs (a user's own data): kept as it is.
+
+    Returns:
+        True when the data set was (re)generated.
+    """
+    out = Path(out_dir)
+    wanted = json.loads(json.dumps(asdict(config)))
+    if out.exists():
+        meta = out / "synth.json"
+        written = None
+        if meta.is_file():
+            try:
+                written = json.loads(meta.read_text()).get("config")
+            except (OSError, ValueError, AttributeError):
+                written = None
+        if written == wanted:
+            return False
+        ours = any(_NAME.fullmatch(p.name) for p in (out / "sequences").glob("synth_*"))
+        if not ours and not meta.is_file():
+            return False
+        from stcmot.errors import DataWarning
+
+        why = "was written with other data.synth settings" if written else "is incomplete"
+        warnings.warn(
+            f"{out}: the synthetic data set {why}: generating it again", DataWarning, stacklevel=2
+        )
+        _remove_previous(out)
+    synthesize(out, config)
+    return True
 
 
 def run_cli(args: argparse.Namespace) -> int:
