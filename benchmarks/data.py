@@ -71,9 +71,12 @@ def synth_split(root: Path, size: tuple[int, int], frames: int, seed: int) -> Pa
     return out
 
 
-def build_dataset(recipe: str, root: Path, input_size, train: bool, overrides=()):
+def build_dataset(
+    recipe: str, root: Path, input_size, train: bool, overrides=(), reduced_decode=False
+):
     """``FramePairDataset`` of a split, built as ``PairDataModule`` builds it from the recipe
-    (without importing Lightning)."""
+    (without importing Lightning); ``reduced_decode`` as ``data.reduced_decode``, counting the
+    reduction of every frame it reads in ``ds.factors``."""
     from omegaconf import OmegaConf
 
     from stcmot.config import load_recipe
@@ -81,13 +84,21 @@ def build_dataset(recipe: str, root: Path, input_size, train: bool, overrides=()
     from stcmot.data.labels import ClassMap, label_sequences
     from stcmot.data.pairs import FramePairDataset, augment_config
 
+    class Counting(FramePairDataset):
+        factors: dict[int, int]
+
+        def _reduction(self, ls, params) -> int:
+            r = super()._reduction(ls, params)
+            self.factors[r] = self.factors.get(r, 0) + 1
+            return r
+
     h, w = input_size
     cfg = load_recipe(recipe, [f"data.input_size=[{h},{w}]", *overrides], check_trainer=False)
     data = OmegaConf.to_container(cfg.data, resolve=True)
     class_map = ClassMap.from_recipe(data["classes"], data["untrained"])
     seqs = load_sequences(root, data.get("format"), require_images=True)
     labelled, _ = label_sequences(seqs, class_map, drop_occlusion=data.get("drop_occlusion"))
-    return FramePairDataset(
+    ds = Counting(
         labelled,
         num_classes=class_map.num_classes,
         input_size=(h, w),
@@ -95,7 +106,10 @@ def build_dataset(recipe: str, root: Path, input_size, train: bool, overrides=()
         augment=augment_config(data["augment"], train=train),
         max_objects=data["max_objects"],
         seed=int(cfg.seed),
+        reduced_decode=reduced_decode,
     )
+    ds.factors = {}
+    return ds
 
 
 # -- stages ----------------------------------------------------------------------------------
@@ -113,75 +127,25 @@ class Stages:
 
     def item(self, i: int) -> dict:
         from stcmot.data.pairs import _frame_dict
-        from stcmot.data.transforms import augment_pair
+        from stcmot.data.transforms import AugmentParams, augment_frame, sample_params
 
         ds = self.ds
         t0 = time.perf_counter()
         rng = ds._rng(i)
         s, p, t = ds.pair_frames(i, rng)
         ls = ds.sequences[s]
-        img_t = ls.sequence.read_frame(t)  # what FramePairDataset reads (checked frames)
-        img_p = img_t if p == t else ls.sequence.read_frame(p)
-        t0 = self._tick("decode", t0)
-        (bp, cp, ip), (bt, ct, it) = ls.frame_objects(p), ls.frame_objects(t)
-        pair = augment_pair(
-            (img_p, img_t),
-            (bp, bt),
-            (ls.frame_ignore(p), ls.frame_ignore(t)),
-            ds.input_size,
-            ds.augment,
-            rng,
-        )
-        t0 = self._tick("augment", t0)
-        tp, tt = ds._targets(pair.prev, cp, ip), ds._targets(pair.cur, ct, it)
-        t0 = self._tick("targets", t0)
-        out = {"prev": _frame_dict(pair.prev, tp), "cur": _frame_dict(pair.cur, tt)}
-        self._tick("tensors", t0)
-        return out
-
-
-class ReducedDecode:
-    """The pair item with frames decoded at the largest lossless reduction for its draw."""
-
-    def __init__(self, ds) -> None:
-        self.ds = ds
-        self.factors: dict[int, int] = {}
-
-    def reduction(self, image_size, params) -> int:
-        import numpy as np
-
-        from stcmot.data._images import decode_reduction
-        from stcmot.data.transforms import letterbox_matrix, random_matrix
-
-        h, w = self.ds.input_size
-        lb = letterbox_matrix(image_size, (w, h))  # original -> input pixels
-        warp = random_matrix(params, (h, w))[:2, :2] @ lb[:, :2]
-        # the largest stretch of the composed warp: how wide one original pixel becomes
-        magnification = float(np.linalg.svd(warp, compute_uv=False)[0])
-        return decode_reduction(image_size, magnification)
-
-    def item(self, i: int) -> dict:
-        from stcmot.data._images import read_image, read_image_size
-        from stcmot.data.pairs import _frame_dict
-        from stcmot.data.transforms import AugmentParams, augment_frame, sample_params
-
-        ds = self.ds
         cfg = ds.augment
-        rng = ds._rng(i)
-        s, p, t = ds.pair_frames(i, rng)
-        ls = ds.sequences[s]
-        # the draws augment_pair would make, in its order
         if cfg.enabled:
             first = sample_params(cfg, ds.input_size, rng)
             second = first if cfg.pair_consistent else sample_params(cfg, ds.input_size, rng)
         else:
             first = second = AugmentParams()
+        r_t, r_p = ds._reduction(ls, second), ds._reduction(ls, first)
+        img_t = ls.sequence.read_frame(t, reduce=r_t)  # what FramePairDataset reads
+        img_p = img_t if p == t and r_p == r_t else ls.sequence.read_frame(p, reduce=r_p)
+        t0 = self._tick("decode", t0)
         frames = []
-        for f, params in ((p, first), (t, second)):
-            path = ls.sequence.frame_path(f)
-            r = self.reduction(read_image_size(path), params)
-            self.factors[r] = self.factors.get(r, 0) + 1
-            image = read_image(path, reduce=r)
+        for f, image, params, r in ((p, img_p, first, r_p), (t, img_t, second, r_t)):
             boxes, cls, ids = ls.frame_objects(f)
             frames.append(
                 (
@@ -192,9 +156,13 @@ class ReducedDecode:
                     ids,
                 )
             )
+        t0 = self._tick("augment", t0)
         (fp, cp, ip), (ft, ct, it) = frames
         tp, tt = ds._targets(fp, cp, ip), ds._targets(ft, ct, it)
-        return {"prev": _frame_dict(fp, tp), "cur": _frame_dict(ft, tt)}
+        t0 = self._tick("targets", t0)
+        out = {"prev": _frame_dict(fp, tp), "cur": _frame_dict(ft, tt)}
+        self._tick("tensors", t0)
+        return out
 
 
 def same_targets(a: dict, b: dict) -> bool:
@@ -299,13 +267,17 @@ def main(argv=None) -> None:
             kind = "train" if train else "val"
             ds[items[0]]  # warm-up (imports, first allocations)
             stages = Stages(ds)
-            reduced = ReducedDecode(ds)
+            reduced = build_dataset(
+                args.recipe, split, args.input_size, train, reduced_decode=True
+            )  # the library's reduced decode (data.reduced_decode), counting its factors
+            reduced[items[0]]
+            reduced.factors.clear()
             # interleave the three ways, repeat after repeat, so that noise hits them alike
             base_s, stage_s, red_s = [], [], []
             for _ in range(args.repeats):
                 base_s += rate(ds.__getitem__, items, 1)[1]
                 stage_s += rate(stages.item, items, 1)[1]
-                red_s += rate(reduced.item, items, 1)[1]
+                red_s += rate(reduced.__getitem__, items, 1)[1]
             base = 1 / median(base_s)
             red = 1 / median(red_s)
             rows.append([label, f"{w0}x{h0}", kind, base, 1000 / base])
@@ -321,11 +293,8 @@ def main(argv=None) -> None:
             )
             # identical targets with the reduced decode?
             ok, diffs = True, []
-            for j, i in enumerate(items[: min(6, len(items))]):
-                ds._draws = 10_000 + j  # the same random draw for both ways
-                a = ds[i]
-                ds._draws = 10_000 + j
-                b = reduced.item(i)
+            for i in items[: min(6, len(items))]:
+                a, b = ds[i], reduced[i]  # item i: the same draws in both
                 ok &= same_targets(a, b)
                 diffs.append(image_difference(a, b))
             diff = median(diffs)

@@ -50,8 +50,9 @@ class DataSection:
     train_sequences: list[str] | None = None  # restrict to these sequence names
     val_sequences: list[str] | None = None
     test_sequences: list[str] | None = None
-    # Synthetic data: when set and `train` does not exist yet, `stcmot fit` first writes a
-    # data set there with `stcmot synth` (keys of stcmot.data.synth.SynthConfig).
+    # Synthetic data: when set, `stcmot fit` first writes a data set at `train` (and `val`)
+    # with `stcmot synth` (keys of stcmot.data.synth.SynthConfig), unless one written with
+    # the same settings is there already.
     synth: dict | None = None
     require_images: bool = True
     # Class index i is trained from the data set categories classes[i] (an id or a list of ids
@@ -70,6 +71,9 @@ class DataSection:
     sampler: Spec = _spec("adjacent", max_gap=3)
     val_sampler: Spec = _spec("fixed", gap=1)
     augment: AugmentSection = field(default_factory=AugmentSection)
+    # training frames decoded at 1/2, 1/4, 1/8 of their size when the augmented letterbox
+    # shrinks them that much anyway (JPEG reduced decode; validation always decodes in full)
+    reduced_decode: bool = True
 
 
 @dataclass

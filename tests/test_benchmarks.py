@@ -183,3 +183,59 @@ def test_synthetic_goal_script_fits_tracks_and_scores(tmp_path):
     table = out[out.index("| measure") :]
     assert "fit wall time" in table and "min" in table.splitlines()[2]
     assert "unseen test (seed 77) MOTA / IDF1" in table and "val MOTA / IDF1" in table
+
+
+def test_trackers_scaling_without_ground_truth(tmp_path):
+    out = run(
+        "trackers.py",
+        "--root",
+        str(tmp_path),
+        "--runs",
+        "1",
+        "--scaling",
+        "10,100",
+        "--scaling-frames",
+        "5",
+        "--only",
+        "bytetrack iou,sort",
+    )
+    assert "UAVDT ground truth not found" in out
+    title = "## Scaling: ms per update against boxes per frame"
+    assert columns(out, title) == ["tracker", "10 boxes: ms/frame", "100 boxes: ms/frame"]
+    body = rows(out, title)
+    assert [r[0] for r in body] == ["bytetrack iou", "sort"]
+    assert all(float(v) > 0 for r in body for v in r[1:])
+
+
+@pytest.mark.integration
+def test_trackers_stream_table(uavdt_root):
+    out = run(
+        "trackers.py",
+        "--root",
+        str(uavdt_root),
+        "--sequences",
+        "M0207",
+        "--runs",
+        "1",
+        "--scaling",
+        "",
+    )
+    title = "## Update throughput and accuracy: UAVDT M0207"
+    assert columns(out, title) == [
+        "tracker",
+        "version",
+        "frames/s",
+        "boxes/s",
+        "x time of fastest",
+        "MOTA",
+        "IDF1",
+        "IDs",
+        "FP",
+        "FN",
+    ]
+    body = {r[0]: r for r in rows(out, title)}
+    assert {"bytetrack iou", "bytetrack iou low_match_lost", "sort"} <= set(body)
+    assert 50 < float(body["bytetrack iou"][5]) <= 100  # MOTA of a real tracker on real GT
+    # each peer is either in the table or listed as missing with its install command
+    for peer in ("trackers ByteTrack", "sv.ByteTrack", "norfair (IoU)"):
+        assert peer in body or f"# {peer}: not" in out

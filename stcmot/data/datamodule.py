@@ -93,6 +93,7 @@ class PairDataModule(L.LightningDataModule):
             augment=augment_config(self.cfg["augment"], train=train),
             max_objects=self.cfg["max_objects"],
             seed=self.seed,
+            reduced_decode=bool(self.cfg.get("reduced_decode", True)),
         )
 
     def setup(self, stage: str | None = None) -> None:

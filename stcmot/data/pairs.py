@@ -21,8 +21,13 @@ from stcmot.data.targets import FrameTargets, build_targets
 from stcmot.data.transforms import (
     AugmentConfig,
     AugmentedFrame,
-    augment_pair,
+    AugmentedPair,
+    AugmentParams,
+    augment_frame,
+    letterbox_matrix,
     output_size,
+    random_matrix,
+    sample_params,
     to_tensor_layout,
 )
 from stcmot.errors import DataError
@@ -41,6 +46,10 @@ class FramePairDataset(Dataset):
         augment: augmentation settings (``enabled=False`` for validation: letterbox only).
         max_objects: K, target slots per frame.
         seed: base seed of the per-item random draws (pair gap, augmentation).
+        reduced_decode: decode a frame at 1/2, 1/4 or 1/8 of its size when its augmented
+            letterbox shrinks it at least that much (JPEG's reduced decode: several times
+            cheaper for VisDrone-size frames; boxes scaled exactly). Only for augmented items:
+            validation keeps the official full-size letterbox.
 
     Each item is ``{"prev": frame, "cur": frame, "meta": meta}`` where a frame holds
     ``image`` (3, h, w) float32 RGB in [0, 1]; ``hm`` (C, h/4, w/4); ``wh``, ``reg`` (K, 2);
@@ -59,6 +68,7 @@ class FramePairDataset(Dataset):
         augment: AugmentConfig,
         max_objects: int = 200,
         seed: int = 0,
+        reduced_decode: bool = True,
     ) -> None:
         self.sequences = list(sequences)
         for ls in self.sequences:
@@ -72,6 +82,7 @@ class FramePairDataset(Dataset):
         self.augment = augment
         self.max_objects = int(max_objects)
         self.seed = int(seed)
+        self.reduced_decode = bool(reduced_decode) and augment.enabled
         lengths = np.array([ls.sequence.num_frames for ls in self.sequences], dtype=np.int64)
         # (M, 2) rows of (sequence index, 1-based frame), all frames of all sequences
         seq_idx = np.repeat(np.arange(len(lengths)), lengths)
@@ -100,19 +111,30 @@ class FramePairDataset(Dataset):
         rng = self._rng(item, epoch)
         s, p, t = self.pair_frames(item, rng)
         ls = self.sequences[s]
-        img_t = ls.sequence.read_frame(t)  # checked: decodable, not truncated, one frame size
-        img_p = img_t if p == t else ls.sequence.read_frame(p)
-        (bp, cp, ip), (bt, ct, it) = ls.frame_objects(p), ls.frame_objects(t)
-        pair = augment_pair(
-            (img_p, img_t),
-            (bp, bt),
-            (ls.frame_ignore(p), ls.frame_ignore(t)),
-            self.input_size,
-            self.augment,
-            rng,
-        )
-        tp = self._targets(pair.prev, cp, ip)
-        tt = self._targets(pair.cur, ct, it)
+        # augment_pair's draws, in its order, before reading: the reduction depends on them
+        cfg = self.augment
+        if cfg.enabled:
+            first = sample_params(cfg, self.input_size, rng)
+            second = first if cfg.pair_consistent else sample_params(cfg, self.input_size, rng)
+        else:
+            first = second = AugmentParams()
+        reduce_t = self._reduction(ls, second)
+        reduce_p = self._reduction(ls, first)
+        # checked: decodable, not truncated, one frame size
+        img_t = ls.sequence.read_frame(t, reduce=reduce_t)
+        same = p == t and reduce_p == reduce_t
+        img_p = img_t if same else ls.sequence.read_frame(p, reduce=reduce_p)
+        frames = []
+        for f, image, params, r in ((p, img_p, first, reduce_p), (t, img_t, second, reduce_t)):
+            boxes, cls, ids = ls.frame_objects(f)
+            ignore = ls.frame_ignore(f)
+            if r > 1:  # r divides the frame size: original pixel x is decoded pixel x / r
+                boxes = boxes / r
+                ignore = None if ignore is None else ignore / r
+            frame = augment_frame(image, boxes, ignore, self.input_size, params, cfg)
+            frames.append((frame, self._targets(frame, cls, ids)))
+        (fp, tp), (ft, tt) = frames
+        pair = AugmentedPair(prev=fp, cur=ft)
         meta = {
             "sequence": s,
             "frame": t,
@@ -121,6 +143,20 @@ class FramePairDataset(Dataset):
             "truncated": tt.truncated,
         }
         return {"prev": _frame_dict(pair.prev, tp), "cur": _frame_dict(pair.cur, tt), "meta": meta}
+
+    def _reduction(self, ls: LabelledSequence, params: AugmentParams) -> int:
+        """The decode reduction of a frame of ``ls`` drawn with ``params`` (1: full size)."""
+        size = ls.sequence.image_size
+        if not self.reduced_decode or size is None:
+            return 1
+        from stcmot.data._images import decode_reduction
+
+        h, w = self.input_size
+        lb = letterbox_matrix(tuple(size), (w, h))  # original -> input pixels
+        warp = random_matrix(params, (h, w))[:2, :2] @ lb[:, :2]
+        # the largest stretch of the composed warp: how wide one original pixel becomes
+        magnification = float(np.linalg.svd(warp, compute_uv=False)[0])
+        return decode_reduction(tuple(size), magnification)
 
     def _targets(self, frame: AugmentedFrame, cls: np.ndarray, ids: np.ndarray) -> FrameTargets:
         return build_targets(

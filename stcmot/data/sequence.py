@@ -157,8 +157,13 @@ class Sequence:
             raise IndexError(f"{self.name}: frame {frame} outside 1..{len(self.frame_paths)}")
         return self.frame_paths[frame - 1]
 
-    def read_frame(self, frame: int) -> np.ndarray:
+    def read_frame(self, frame: int, reduce: int = 1) -> np.ndarray:
         """The image of a 1-based frame as (H, W, 3) uint8 BGR (grey-scale and RGBA converted).
+
+        Args:
+            frame: 1-based frame number.
+            reduce: decode at 1/``reduce`` of the size (1, 2, 4 or 8; OpenCV's reduced JPEG
+                decode), for a caller that shrinks the image at least that much anyway.
 
         Raises:
             DataError: the file is missing, empty, truncated or not an image, or its size is
@@ -167,7 +172,13 @@ class Sequence:
         from stcmot.data._images import read_image
 
         path = self.frame_path(frame)
-        image = read_image(path)
+        image = read_image(path, reduce=reduce)
+        if reduce > 1 and self.image_size is not None:
+            w, h = self.image_size
+            if (image.shape[1], image.shape[0]) != (-(-w // reduce), -(-h // reduce)):
+                image = read_image(path)  # the full-size frame names the sizes in the error
+                check_frame_size(image, self.image_size, path, self.name)
+            return image
         check_frame_size(image, self.image_size, path, self.name)
         return image
 

@@ -184,3 +184,35 @@ def test_prepare_data_writes_the_synthetic_set(tmp_path):
     before = (tmp_path / "syn" / "train" / "annotations" / "synth_0000.txt").read_bytes()
     dm.prepare_data()  # cached: not rewritten
     assert (tmp_path / "syn" / "train" / "annotations" / "synth_0000.txt").read_bytes() == before
+
+
+def test_reduced_decode_gives_the_same_targets_and_nearly_the_same_pixels(synth_root):
+    # 320x192 frames letterboxed to 96x160 shrink by 1/2; with an augmentation zoom <= 1 the
+    # JPEG is decoded at half size (r = 2), with a zoom > 1 in full (r = 1). Boxes are scaled
+    # by 1/r exactly, so the targets are identical and the image differs only by resampling
+    full = _dm(synth_root, "data.reduced_decode=false").datasets["train"]
+    reduced = _dm(synth_root).datasets["train"]
+    assert reduced.reduced_decode and not full.reduced_decode
+    from stcmot.data.transforms import sample_params
+
+    draws = [sample_params(reduced.augment, reduced.input_size, reduced._rng(i)) for i in range(8)]
+    assert {reduced._reduction(reduced.sequences[0], d) for d in draws} == {1, 2}
+    for i in range(len(full)):
+        a, b = full[(i, 1)], reduced[(i, 1)]
+        for frame in ("prev", "cur"):
+            for key in ("hm", "wh", "reg", "ind", "mask", "ids", "cls", "ignore"):
+                torch.testing.assert_close(b[frame][key], a[frame][key], rtol=0, atol=1e-5)
+            diff = (b[frame]["image"] - a[frame]["image"]).abs()
+            assert float(diff.mean()) < 0.03
+        assert b["meta"] == a["meta"]
+
+
+def test_reduced_decode_is_off_for_validation_and_when_it_would_lose_detail(synth_root):
+    # frames at the input size: no reduction, items bit-identical to the full decode
+    big = _dm(synth_root, "data.input_size=[192,320]")
+    off = _dm(synth_root, "data.input_size=[192,320]", "data.reduced_decode=false")
+    for i in range(4):
+        a, b = off.datasets["train"][i], big.datasets["train"][i]
+        assert all(torch.equal(a["cur"][k], b["cur"][k]) for k in a["cur"])
+    val = _dm(synth_root, f"data.val={synth_root}/train").datasets["val"]
+    assert not val.reduced_decode
