@@ -127,7 +127,7 @@ class Stages:
 
     def item(self, i: int) -> dict:
         from stcmot.data.pairs import _frame_dict
-        from stcmot.data.transforms import AugmentParams, augment_frame, sample_params
+        from stcmot.data.transforms import augment_frame, sample_pair_params
 
         ds = self.ds
         t0 = time.perf_counter()
@@ -135,11 +135,7 @@ class Stages:
         s, p, t = ds.pair_frames(i, rng)
         ls = ds.sequences[s]
         cfg = ds.augment
-        if cfg.enabled:
-            first = sample_params(cfg, ds.input_size, rng)
-            second = first if cfg.pair_consistent else sample_params(cfg, ds.input_size, rng)
-        else:
-            first = second = AugmentParams()
+        first, second = sample_pair_params(cfg, ds.input_size, rng)
         r_t, r_p = ds._reduction(ls, second), ds._reduction(ls, first)
         img_t = ls.sequence.read_frame(t, reduce=r_t)  # what FramePairDataset reads
         img_p = img_t if p == t and r_p == r_t else ls.sequence.read_frame(p, reduce=r_p)

@@ -193,10 +193,12 @@ def cmd_track(args) -> int:
     overrides = list(args.overrides)
     if net is not None:
         # a trained network's architecture is fixed: only its decode settings can change
+        keys = [o.split("=", 1)[0].strip() for o in overrides]
         fixed = [
-            o.split("=", 1)[0]
-            for o in overrides
-            if o.startswith("model.") and not o.startswith("model.decode")
+            k
+            for k in keys
+            if (k == "model" or k.startswith("model."))
+            and not (k == "model.decode" or k.startswith("model.decode."))
         ]
         if fixed:
             raise StcmotError(

@@ -21,13 +21,12 @@ from stcmot.data.targets import FrameTargets, build_targets
 from stcmot.data.transforms import (
     AugmentConfig,
     AugmentedFrame,
-    AugmentedPair,
     AugmentParams,
     augment_frame,
     letterbox_matrix,
     output_size,
     random_matrix,
-    sample_params,
+    sample_pair_params,
     to_tensor_layout,
 )
 from stcmot.errors import DataError
@@ -111,13 +110,8 @@ class FramePairDataset(Dataset):
         rng = self._rng(item, epoch)
         s, p, t = self.pair_frames(item, rng)
         ls = self.sequences[s]
-        # augment_pair's draws, in its order, before reading: the reduction depends on them
-        cfg = self.augment
-        if cfg.enabled:
-            first = sample_params(cfg, self.input_size, rng)
-            second = first if cfg.pair_consistent else sample_params(cfg, self.input_size, rng)
-        else:
-            first = second = AugmentParams()
+        # augment_pair's draws, before reading: the decode reduction depends on them
+        first, second = sample_pair_params(self.augment, self.input_size, rng)
         reduce_t = self._reduction(ls, second)
         reduce_p = self._reduction(ls, first)
         # checked: decodable, not truncated, one frame size
@@ -131,10 +125,9 @@ class FramePairDataset(Dataset):
             if r > 1:  # r divides the frame size: original pixel x is decoded pixel x / r
                 boxes = boxes / r
                 ignore = None if ignore is None else ignore / r
-            frame = augment_frame(image, boxes, ignore, self.input_size, params, cfg)
+            frame = augment_frame(image, boxes, ignore, self.input_size, params, self.augment)
             frames.append((frame, self._targets(frame, cls, ids)))
         (fp, tp), (ft, tt) = frames
-        pair = AugmentedPair(prev=fp, cur=ft)
         meta = {
             "sequence": s,
             "frame": t,
@@ -142,7 +135,7 @@ class FramePairDataset(Dataset):
             "num_objects": tt.num_objects,
             "truncated": tt.truncated,
         }
-        return {"prev": _frame_dict(pair.prev, tp), "cur": _frame_dict(pair.cur, tt), "meta": meta}
+        return {"prev": _frame_dict(fp, tp), "cur": _frame_dict(ft, tt), "meta": meta}
 
     def _reduction(self, ls: LabelledSequence, params: AugmentParams) -> int:
         """The decode reduction of a frame of ``ls`` drawn with ``params`` (1: full size)."""

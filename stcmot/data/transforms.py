@@ -317,6 +317,17 @@ class AugmentedPair:
 # --------------------------------------------------------------------------------------------
 
 
+def sample_pair_params(
+    config: AugmentConfig, input_size: tuple[int, int], rng: np.random.Generator | None
+) -> tuple[AugmentParams, AugmentParams]:
+    """The draws of frames t-1 and t, as :func:`augment_pair` makes them: one shared draw
+    with ``config.pair_consistent``, else one each (t-1 first); identities when disabled."""
+    if not config.enabled:
+        return AugmentParams(), AugmentParams()
+    first = sample_params(config, input_size, rng)
+    return first, first if config.pair_consistent else sample_params(config, input_size, rng)
+
+
 def augment_pair(
     images: tuple[np.ndarray, np.ndarray],
     boxes: tuple[np.ndarray, np.ndarray],
@@ -354,11 +365,7 @@ def augment_pair(
         )
     if ignore is None:
         ignore = (None, None)
-    if config.enabled:
-        first = sample_params(config, input_size, rng)
-        second = first if config.pair_consistent else sample_params(config, input_size, rng)
-    else:
-        first = second = AugmentParams()
+    first, second = sample_pair_params(config, input_size, rng)
     prev = augment_frame(images[0], boxes[0], ignore[0], input_size, first, config)
     cur = augment_frame(images[1], boxes[1], ignore[1], input_size, second, config)
     return AugmentedPair(prev=prev, cur=cur)

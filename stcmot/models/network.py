@@ -59,9 +59,13 @@ class STCMOTNet(nn.Module):
         self.tebm = tebm
         self.tdrm = tdrm
         self.input_size = (int(input_size[0]), int(input_size[1]))
-        self.top_k = int(top_k)
-        self.score_threshold = float(score_threshold)
-        self.one_per_location = bool(one_per_location)
+        self.configure_decode(
+            {
+                "top_k": top_k,
+                "score_threshold": score_threshold,
+                "one_per_location": one_per_location,
+            }
+        )
         self._prev: dict[str, Tensor] | None = None
 
     def configure_decode(self, decode: dict) -> None:

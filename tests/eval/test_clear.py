@@ -76,7 +76,9 @@ def test_overlap_pairs_falls_back_to_all_pairs_for_huge_or_non_finite_boxes():
     b = np.array([[0, 0, 10, 10], [np.inf, 0, 5, 5], [3, 3, 4, 4]], float)
     for boxes in (a, b):
         got = {
-            (int(i), int(j)) for ia, ib in overlap_pairs(f, boxes, f, boxes) for i, j in zip(ia, ib)
+            (int(i), int(j))
+            for ia, ib in overlap_pairs(f, boxes, f, boxes)
+            for i, j in zip(ia, ib, strict=True)
         }
         assert got == {(0, 0), (0, 1), (1, 0), (1, 1), (2, 2)}  # every same-frame pair
     gi, hi, _ = matching_pairs(f, a, f, a)
