@@ -199,6 +199,11 @@ class Tracker:
             the output only (official STCMOT/FairMOT writers use 200; MOT17 ByteTrack 100).
         max_aspect_ratio: report only tracks with width/height <= this; None: all (ByteTrack's
             MOT17 value 1.6 deletes about a quarter of UAVDT vehicles; do not use it for UAV).
+        class_vote: with one pool (``per_class=False``), a track reports the class with the
+            largest sum of detection scores over the detections it was matched to while
+            reported, instead of its last detection's class: a vehicle the detector calls a
+            car in most frames and a van in a few stays a car (a class-wise evaluation counts
+            every flip as a miss and a false positive). Needs ``per_class=False``.
     """
 
     state_layout = "xyah"  # the Kalman state layout warped by CMC
@@ -210,10 +215,17 @@ class Tracker:
         cmc="none",
         min_box_area: float | None = None,
         max_aspect_ratio: float | None = None,
+        class_vote: bool = False,
     ) -> None:
         from stcmot.trackers.cmc import make_cmc
 
+        if class_vote and per_class:
+            raise StcmotError(
+                "class_vote needs one pool for all classes (per_class=False): with per-class "
+                "pools a track only ever sees one class"
+            )
         self.per_class = bool(per_class)
+        self.class_vote = bool(class_vote)
         self.cmc = make_cmc(cmc)
         self.min_box_area = min_box_area
         self.max_aspect_ratio = max_aspect_ratio
@@ -225,6 +237,9 @@ class Tracker:
         self.frame_id = 0
         self._next_id = 1
         self._pools: dict[int, TrackStore] = {}
+        # class_vote: score sums, one row per track id (row = id), one column per class value
+        self._votes = np.zeros((0, 0))
+        self._vote_values = np.zeros(0, np.int64)  # the class value of each column, sorted
         if self.cmc is not None:
             self.cmc.reset()
 
@@ -254,6 +269,8 @@ class Tracker:
             if pool is None:
                 pool = self._pools[0] = self._new_pool()
             tracks = self._step(pool, dets, warp)
+            if self.class_vote and len(tracks):
+                tracks = self._vote(tracks, dets)
             if len(index) and index[-1] != len(index) - 1:  # rows were dropped: input rows
                 local = tracks.det_index
                 mapped = np.where(local >= 0, index[np.clip(local, 0, None)], -1)
@@ -301,6 +318,31 @@ class Tracker:
     def _step(self, pool: TrackStore, dets: Detections, warp: np.ndarray | None) -> Tracks:
         """One frame for one pool; ``Tracks.det_index`` indexes ``dets``."""
         raise NotImplementedError
+
+    def _vote(self, tracks: Tracks, dets: Detections) -> Tracks:
+        """Add this frame's matched detections to the score sums of their tracks; return the
+        tracks with each one's class of largest sum (its own class where it has no votes)."""
+        hit = np.flatnonzero(tracks.det_index >= 0)
+        cls = dets.classes[tracks.det_index[hit]]
+        values = self._vote_values
+        if len(cls) and not np.isin(cls, values).all():  # a class value not seen before
+            values = np.union1d(values, cls)
+            grown = np.zeros((len(self._votes), len(values)))
+            grown[:, np.searchsorted(values, self._vote_values)] = self._votes
+            self._votes, self._vote_values = grown, values
+        if len(self._votes) < self._next_id:  # ids are 1.._next_id - 1: one row each
+            rows = max(self._next_id, 2 * len(self._votes))
+            grown = np.zeros((rows, len(values)))
+            grown[: len(self._votes)] = self._votes
+            self._votes = grown
+        if len(hit):  # ids are unique within a frame: no repeated (row, column)
+            cols = np.searchsorted(values, cls)
+            self._votes[tracks.ids[hit], cols] += dets.scores[tracks.det_index[hit]]
+        if not len(values):
+            return tracks
+        votes = self._votes[tracks.ids]  # (M, C)
+        voted = np.where(votes.max(1) > 0, values[votes.argmax(1)], tracks.classes)
+        return Tracks(tracks.boxes, tracks.ids, tracks.scores, voted, tracks.det_index)
 
     def _filter_output(self, tracks: Tracks) -> Tracks:
         if self.min_box_area is None and self.max_aspect_ratio is None:

@@ -98,7 +98,8 @@ class ByteTrack(Tracker):
         iou_plus_one: IoU with ``cython_bbox``'s +1 pixel convention, as both official codes.
         output_box: ``"kalman"`` (the filtered state, official) or ``"detection"`` (the
             matched input box).
-        per_class, cmc, min_box_area, max_aspect_ratio: see :class:`~stcmot.trackers.Tracker`.
+        per_class, cmc, min_box_area, max_aspect_ratio, class_vote: see
+            :class:`~stcmot.trackers.Tracker`.
     """
 
     def __init__(
@@ -125,6 +126,7 @@ class ByteTrack(Tracker):
         cmc="none",
         min_box_area: float | None = None,
         max_aspect_ratio: float | None = None,
+        class_vote: bool = False,
     ) -> None:
         if mode not in _DEFAULTS:
             raise StcmotError(f"bytetrack mode must be 'reid' or 'iou', got {mode!r}")
@@ -173,6 +175,7 @@ class ByteTrack(Tracker):
             cmc=cmc,
             min_box_area=min_box_area,
             max_aspect_ratio=max_aspect_ratio,
+            class_vote=class_vote,
         )
 
     # -- Tracker hooks ------------------------------------------------------------------------

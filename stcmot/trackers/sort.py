@@ -33,7 +33,8 @@ class Sort(Tracker):
         iou_threshold: a match needs IoU >= this (official 0.3).
         det_thresh: ignore detections with score < this; None (official) uses every box.
         output_box: ``"kalman"`` or ``"detection"``.
-        per_class, cmc, min_box_area, max_aspect_ratio: see :class:`~stcmot.trackers.Tracker`.
+        per_class, cmc, min_box_area, max_aspect_ratio, class_vote: see
+            :class:`~stcmot.trackers.Tracker`.
 
     Differences from abewley/sort, on purpose: ids count per instance (its class-level counter
     never resets); new tracks born in one frame get ids in detection order.
@@ -52,6 +53,7 @@ class Sort(Tracker):
         cmc="none",
         min_box_area: float | None = None,
         max_aspect_ratio: float | None = None,
+        class_vote: bool = False,
     ) -> None:
         if output_box not in ("kalman", "detection"):
             raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
@@ -66,6 +68,7 @@ class Sort(Tracker):
             cmc=cmc,
             min_box_area=min_box_area,
             max_aspect_ratio=max_aspect_ratio,
+            class_vote=class_vote,
         )
 
     def _new_pool(self) -> TrackStore:

@@ -201,3 +201,35 @@ def test_output_filters_are_opt_in():
     assert len(build("bytetrack", mode="iou").update(arr)) == 2
     t = build("bytetrack", mode="iou", min_box_area=100, max_aspect_ratio=1.6)
     assert len(t.update(arr)) == 0
+
+
+@pytest.mark.parametrize("key", list(CONFIGS))
+def test_class_vote_reports_the_class_of_largest_score_sum(key):
+    # one object: class 3 in frames 0-3 (score 0.9), class 7 in frames 4-5 (0.95), class -1
+    # (a value below every other, a new column) in frame 6 (0.9); a second object always class 7
+    cls = [3, 3, 3, 3, 7, 7, -1]
+    scores = [0.9, 0.9, 0.9, 0.9, 0.95, 0.95, 0.9]
+    plain, voted = _make(key), _make(key, class_vote=True)
+    seen_plain, seen_voted = [], []
+    for f, (c, s) in enumerate(zip(cls, scores, strict=True)):
+        arr = np.array([[10.0 + 2 * f, 20, 50 + 2 * f, 80, s, c], [300, 20, 340, 80, 0.9, 7]])
+        a, b = plain.update(_dets(arr, key)), voted.update(_dets(arr, key))
+        assert a.ids.tolist() == b.ids.tolist()  # the vote changes classes only
+        np.testing.assert_array_equal(a.boxes, b.boxes)
+        seen_plain.append(dict(zip(a.ids.tolist(), a.classes.tolist(), strict=True)))
+        seen_voted.append(dict(zip(b.ids.tolist(), b.classes.tolist(), strict=True)))
+    first = min(seen_voted[-1])  # the first object's id
+    assert [d.get(first) for d in seen_plain][-3:] == [7, 7, -1]  # the last detection's class
+    # votes: only frames where the track is reported count; class 3 keeps the larger sum
+    assert [d.get(first) for d in seen_voted][-3:] == [3, 3, 3]
+    assert {d[first + 1] for d in seen_voted if first + 1 in d} == {7}
+    voted.reset()  # a reset forgets the votes: id 1 is a new object
+    arr = np.array([[10.0, 20, 50, 80, 0.9, 5]])
+    for _ in range(3):
+        out = voted.update(_dets(arr, key))
+    assert out.classes.tolist() == [5]
+
+
+def test_class_vote_needs_one_pool():
+    with pytest.raises(StcmotError, match="per_class=False"):
+        build("bytetrack", mode="iou", per_class=True, class_vote=True)
