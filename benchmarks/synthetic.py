@@ -6,13 +6,18 @@ Usage::
     python benchmarks/synthetic.py                      # fit (about 15 min on 2 CPU cores) + test
     python benchmarks/synthetic.py --run runs/fit/synthetic   # test an existing run only
     python benchmarks/synthetic.py -- trainer.max_epochs=2    # recipe overrides after --
+    python benchmarks/synthetic.py --run R --test 77:2x60 --track tracker.track_thresh=0.3
 
 Steps (each a real `stcmot` command, printed before it runs):
 
 1. `stcmot fit --recipe synthetic` in a fresh run folder (timed, wall clock), unless --run;
-2. `stcmot synth` of the unseen test set: the recipe's own `data.synth` settings (size,
-   difficulty, density) with --seed (77), --sequences (2) and --frames (60);
-3. `stcmot track` of the test set with the run's `last.ckpt` and the recipe's tracker;
+2. `stcmot synth` of each unseen test set (``--test SEED:NxF``, N sequences of F frames):
+   the recipe's own `data.synth` settings (size, difficulty, density) with that seed. The
+   defaults are the README's set (seed 77, 2 x 60 frames) and a steadier one with four times
+   the scenes (seed 78, 8 x 30 frames): 2 scenes are a small sample of the generator's roads,
+   zooms and nights, and MOTA on them moves by several points between equivalent models;
+3. `stcmot track` of the test set with the run's `last.ckpt` and the recipe's tracker
+   (``--track`` overrides, e.g. ``tracker.track_thresh=0.3``);
 4. `stcmot eval --protocol visdrone` (Task 4b: pedestrian, car, van, truck, bus).
 
 Prints one table: fit wall time, the last validation numbers logged during fit, and the unseen
@@ -53,13 +58,83 @@ def _last_validation(run: Path) -> dict[str, float]:
     return {k: float(v) for k, v in last.items() if k.startswith("val/") and v not in ("", None)}
 
 
+def _test_set(text: str) -> tuple[int, int, int]:
+    try:
+        seed, size = text.split(":")
+        n, f = size.lower().split("x")
+        return int(seed), int(n), int(f)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected SEED:NxF like 77:2x60, got {text!r}") from None
+
+
+def _test(tmp: Path, ckpt: Path, synth: dict, test_set, track: list[str]) -> dict:
+    """Write one unseen test set, track it with the checkpoint, score it; the overall metrics."""
+    seed, n, frames = test_set
+    test, results = tmp / f"test{seed}", tmp / f"results{seed}"
+    w, h = synth.get("size", (512, 320))
+    _run(
+        _stcmot(
+            "synth",
+            "--out",
+            str(test),
+            "--sequences",
+            str(n),
+            "--frames",
+            str(frames),
+            "--size",
+            f"{w}x{h}",
+            "--seed",
+            str(seed),
+            "--difficulty",
+            str(synth.get("difficulty", 0.5)),
+            "--density",
+            str(synth.get("density", 1.0)),
+        )
+    )
+    _run(
+        _stcmot(
+            "track",
+            "--ckpt",
+            str(ckpt),
+            "--source",
+            str(test),
+            "--out",
+            str(results),
+            "--no-progress",
+            *track,
+        )
+    )
+    report = tmp / f"eval{seed}.json"
+    _run(
+        _stcmot(
+            "eval",
+            "--gt",
+            str(test),
+            "--results",
+            str(results),
+            "--protocol",
+            "visdrone",
+            "--json",
+            str(report),
+        )
+    )
+    return json.loads(report.read_text())["overall"]
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", type=Path, help="an existing fit run folder (skip training)")
     parser.add_argument("--root", type=Path, default=Path("runs"), help="run.root for the fit")
-    parser.add_argument("--seed", type=int, default=77, help="seed of the unseen test set")
-    parser.add_argument("--sequences", type=int, default=2)
-    parser.add_argument("--frames", type=int, default=60)
+    parser.add_argument(
+        "--test",
+        action="append",
+        type=_test_set,
+        help="an unseen test set SEED:NxF (N sequences of F frames); repeatable "
+        "(default: 77:2x60 and 78:8x30)",
+    )
+    parser.add_argument(
+        "--track", action="append", default=[], help="a `stcmot track` override (repeatable)"
+    )
     parser.add_argument("overrides", nargs="*", help="recipe overrides for the fit (after --)")
     args = parser.parse_args()
 
@@ -90,55 +165,9 @@ def main() -> int:
     recipe = stcmot.load_recipe(run / "config.yaml")
     synth = OmegaConf.to_container(recipe.data.synth) if recipe.data.synth else {}
 
+    tests = args.test or [(77, 2, 60), (78, 8, 30)]
     with tempfile.TemporaryDirectory(prefix="stcmot-synth-test-") as tmp:
-        test, results = Path(tmp) / "test", Path(tmp) / "results"
-        w, h = synth.get("size", (512, 320))
-        _run(
-            _stcmot(
-                "synth",
-                "--out",
-                str(test),
-                "--sequences",
-                str(args.sequences),
-                "--frames",
-                str(args.frames),
-                "--size",
-                f"{w}x{h}",
-                "--seed",
-                str(args.seed),
-                "--difficulty",
-                str(synth.get("difficulty", 0.5)),
-                "--density",
-                str(synth.get("density", 1.0)),
-            )
-        )
-        _run(
-            _stcmot(
-                "track",
-                "--ckpt",
-                str(ckpt),
-                "--source",
-                str(test),
-                "--out",
-                str(results),
-                "--no-progress",
-            )
-        )
-        report = Path(tmp) / "eval.json"
-        _run(
-            _stcmot(
-                "eval",
-                "--gt",
-                str(test),
-                "--results",
-                str(results),
-                "--protocol",
-                "visdrone",
-                "--json",
-                str(report),
-            )
-        )
-        overall = json.loads(report.read_text())["overall"]
+        scores = [_test(Path(tmp), ckpt, synth, t, args.track) for t in tests]
 
     val = _last_validation(run)
 
@@ -159,23 +188,19 @@ def main() -> int:
             pct(val["val/MOTA"], val.get("val/IDF1")) if "val/MOTA" in val else "-",
             "",
         ),
-        (
-            f"unseen test (seed {args.seed}) MOTA / IDF1",
-            pct(overall["MOTA"], overall["IDF1"]),
-            ">= 50 / 50 %",
-        ),
-        (
-            "unseen test precision / recall",
-            pct(overall["Precision"], overall["Recall"]),
-            "",
-        ),
-        ("unseen test ID switches / GT boxes", f"{overall['IDSW']} / {overall['GT']}", ""),
     ]
+    for (seed, n, frames), overall in zip(tests, scores, strict=True):
+        name = f"unseen test (seed {seed}, {n} x {frames})"
+        rows += [
+            (f"{name} MOTA / IDF1", pct(overall["MOTA"], overall["IDF1"]), ">= 50 / 50 %"),
+            ("  precision / recall", pct(overall["Precision"], overall["Recall"]), ""),
+            ("  ID switches / GT boxes", f"{overall['IDSW']} / {overall['GT']}", ""),
+        ]
     print(f"\nrun: {run}")
-    print(f"| {'measure':<38} | {'value':<18} | goal |")
-    print(f"|{'-' * 40}|{'-' * 20}|------|")
+    print(f"| {'measure':<44} | {'value':<18} | goal |")
+    print(f"|{'-' * 46}|{'-' * 20}|------|")
     for label, value, goal in rows:
-        print(f"| {label:<38} | {value:<18} | {goal} |")
+        print(f"| {label:<44} | {value:<18} | {goal} |")
     return 0
 
 

@@ -11,7 +11,6 @@ from torchvision.ops import box_iou
 
 from stcmot.errors import StcmotError
 from stcmot.losses import STCMOTLoss
-from stcmot.models.decode import decode
 from stcmot.models.network import build_network
 
 
@@ -131,14 +130,7 @@ class STCMOTModule(L.LightningModule):
         self.log_dict(
             {f"val/{k}": v for k, v in terms.items() if k != "id"}, batch_size=b, sync_dist=True
         )
-        out = decode(
-            cur_out["hm"],
-            cur_out["wh"],
-            cur_out["reg"],
-            None,
-            top_k=self.net.top_k,
-            one_per_location=self.net.one_per_location,
-        )
+        out = self.net.decode_maps(cur_out, with_embeddings=False)
         counts = match_counts(
             out.boxes, out.scores, out.classes, target_boxes(batch["cur"]), self.val_threshold
         )

@@ -163,10 +163,12 @@ def test_synthetic_goal_script_fits_tracks_and_scores(tmp_path):
         "synthetic.py",
         "--root",
         str(tmp_path / "runs"),
-        "--sequences",
-        "1",
-        "--frames",
-        "4",
+        "--test",
+        "77:1x4",
+        "--test",
+        "5:1x3",
+        "--track",
+        "tracker.track_thresh=0.3",
         "--",
         f"data.train={tmp_path}/data/train",
         f"data.val={tmp_path}/data/val",
@@ -182,7 +184,9 @@ def test_synthetic_goal_script_fits_tracks_and_scores(tmp_path):
     )
     table = out[out.index("| measure") :]
     assert "fit wall time" in table and "min" in table.splitlines()[2]
-    assert "unseen test (seed 77) MOTA / IDF1" in table and "val MOTA / IDF1" in table
+    assert "unseen test (seed 77, 1 x 4) MOTA / IDF1" in table and "val MOTA / IDF1" in table
+    assert "unseen test (seed 5, 1 x 3) MOTA / IDF1" in table
+    assert "--no-progress tracker.track_thresh=0.3" in out  # the track override is used
 
 
 def test_trackers_scaling_without_ground_truth(tmp_path):

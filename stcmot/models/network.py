@@ -68,11 +68,31 @@ class STCMOTNet(nn.Module):
         )
         self._prev: dict[str, Tensor] | None = None
 
+    DECODE_KEYS = ("top_k", "score_threshold", "one_per_location")
+
     def configure_decode(self, decode: dict) -> None:
         """Set the decode options of a recipe's ``model.decode`` (missing keys: defaults)."""
+        unknown = sorted(set(decode) - set(self.DECODE_KEYS))
+        if unknown:
+            raise StcmotError(
+                f"unknown model.decode key {unknown[0]!r} (known: {', '.join(self.DECODE_KEYS)})",
+                field=f"model.decode.{unknown[0]}",
+            )
         self.top_k = int(decode.get("top_k", 200))
         self.score_threshold = float(decode.get("score_threshold", 0.1))
         self.one_per_location = bool(decode.get("one_per_location", False))
+
+    def decode_maps(self, out: Mapping[str, Tensor], with_embeddings: bool = True):
+        """:func:`~stcmot.models.decode.decode` of a frame's head outputs with this network's
+        decode options (no score threshold)."""
+        return decode(
+            out["hm"],
+            out["wh"],
+            out["reg"],
+            out["id"] if with_embeddings else None,
+            top_k=self.top_k,
+            one_per_location=self.one_per_location,
+        )
 
     # -- the two-frame forward (training, validation) -------------------------------------------
     def previous_outputs(self, fm: Tensor) -> dict[str, Tensor]:
@@ -154,14 +174,7 @@ class STCMOTNet(nn.Module):
         plain = self.previous_outputs(fm)
         cur = self.current_outputs(fm, plain if self._prev is None else self._prev, plain)
         self._prev = plain
-        out = decode(
-            cur["hm"],
-            cur["wh"],
-            cur["reg"],
-            cur["id"],
-            top_k=self.top_k,
-            one_per_location=self.one_per_location,
-        )
+        out = self.decode_maps(cur)
         keep = out.scores[0] >= self.score_threshold
         boxes = out.boxes[0][keep].float().cpu().numpy()
         # undo the letterbox: input = s * original + t

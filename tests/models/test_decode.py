@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
+from stcmot.errors import StcmotError
 from stcmot.models import build_model
 from stcmot.models.decode import decode
 
@@ -52,3 +54,9 @@ def test_the_recipe_sets_the_decode_of_the_streaming_step():
     assert len(det.scores) <= 7
     net.configure_decode({})
     assert (net.top_k, net.score_threshold, net.one_per_location) == (200, 0.1, False)
+    # a misspelt key is an error naming it, not silently the default
+    with pytest.raises(StcmotError, match="one_per_locaton") as err:
+        net.configure_decode({"one_per_locaton": True})
+    assert err.value.field == "model.decode.one_per_locaton"
+    with pytest.raises(StcmotError, match="model.decode"):
+        build_model("synthetic", overrides=["model.backbone={name: tiny}", "model.decode.topk=3"])
