@@ -68,6 +68,9 @@ class DataSection:
     val_batch_size: int | None = None
     num_workers: int = 4
     max_objects: int = 200  # official K: target slots per frame
+    # smallest heatmap Gaussian radius in output cells (official 0: CenterNet's radius, which
+    # is 0 for objects of about 2 x 3 cells, so a peak one cell off is a full negative)
+    min_radius: int = 0
     sampler: Spec = _spec("adjacent", max_gap=3)
     val_sampler: Spec = _spec("fixed", gap=1)
     augment: AugmentSection = field(default_factory=AugmentSection)

@@ -92,6 +92,7 @@ class PairDataModule(L.LightningDataModule):
             sampler=SAMPLERS.build(spec),
             augment=augment_config(self.cfg["augment"], train=train),
             max_objects=self.cfg["max_objects"],
+            min_radius=int(self.cfg.get("min_radius", 0)),
             seed=self.seed,
             reduced_decode=bool(self.cfg.get("reduced_decode", True)),
         )

@@ -44,6 +44,7 @@ class FramePairDataset(Dataset):
         sampler: the pair sampler (which earlier frame is t-1).
         augment: augmentation settings (``enabled=False`` for validation: letterbox only).
         max_objects: K, target slots per frame.
+        min_radius: smallest heatmap Gaussian radius in output cells (official 0).
         seed: base seed of the per-item random draws (pair gap, augmentation).
         reduced_decode: decode a frame at 1/2, 1/4 or 1/8 of its size when its augmented
             letterbox shrinks it at least that much (JPEG's reduced decode: several times
@@ -66,6 +67,7 @@ class FramePairDataset(Dataset):
         sampler: PairSampler,
         augment: AugmentConfig,
         max_objects: int = 200,
+        min_radius: int = 0,
         seed: int = 0,
         reduced_decode: bool = True,
     ) -> None:
@@ -80,6 +82,9 @@ class FramePairDataset(Dataset):
         self.sampler = sampler
         self.augment = augment
         self.max_objects = int(max_objects)
+        if int(min_radius) < 0:
+            raise DataError(f"min_radius must be >= 0, got {min_radius}", field="min_radius")
+        self.min_radius = int(min_radius)
         self.seed = int(seed)
         self.reduced_decode = bool(reduced_decode) and augment.enabled
         lengths = np.array([ls.sequence.num_frames for ls in self.sequences], dtype=np.int64)
@@ -160,6 +165,7 @@ class FramePairDataset(Dataset):
             num_classes=self.num_classes,
             input_size=output_size(self.augment, self.input_size),
             max_objects=self.max_objects,
+            min_radius=self.min_radius,
         )
 
 

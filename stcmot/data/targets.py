@@ -111,11 +111,13 @@ def build_targets(
     stride: int = 4,
     max_objects: int = 200,
     min_overlap: float = 0.7,
+    min_radius: int = 0,
 ) -> FrameTargets:
     """CenterNet targets of one frame (official ``jde_stcmot.py`` target loop, vectorized).
 
     Objects with width or height <= 0 are skipped. The centre is clipped to the output map;
-    the radius is ``int(gaussian_radius(ceil(h), ceil(w)))`` (>= 0) in output pixels.
+    the radius is ``int(gaussian_radius(ceil(h), ceil(w)))`` (>= ``min_radius``) in output
+    pixels.
 
     More than ``max_objects`` valid objects: all are drawn into ``hm`` (so none becomes a
     negative), the ``max_objects`` largest by area get slots (ties: input order), and one
@@ -132,6 +134,8 @@ def build_targets(
         stride: input pixels per output pixel. Official 4.
         max_objects: ``K``, slots per frame. Official 200 (``opt.K``).
         min_overlap: IoU for :func:`gaussian_radius`. Official 0.7.
+        min_radius: the smallest radius drawn, in output pixels. Official 0 (a single-cell
+            peak for the smallest objects).
 
     Returns:
         The :class:`FrameTargets`.
@@ -177,9 +181,9 @@ def build_targets(
         cy = np.clip((scaled[valid, 1] + scaled[valid, 3]) / 2, 0, out_h - 1)
         cx_int = cx.astype(np.int64)  # floor: the centre is non-negative after clipping
         cy_int = cy.astype(np.int64)
-        radius = np.maximum(gaussian_radius(np.ceil(bh), np.ceil(bw), min_overlap), 0).astype(
-            np.int64
-        )
+        radius = np.maximum(
+            gaussian_radius(np.ceil(bh), np.ceil(bw), min_overlap), int(min_radius)
+        ).astype(np.int64)
         _draw_gaussians(hm, cls_v, cx_int, cy_int, radius)
 
         chosen = np.arange(num_objects)

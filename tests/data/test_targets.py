@@ -166,3 +166,17 @@ def test_vectorized_drawing_equals_per_object_paste():
         window = ref[c, cy - top : cy + bottom, cx - left : cx + right]
         np.maximum(window, g[r - top : r + bottom, r - left : r + right], out=window)
     np.testing.assert_array_equal(t.hm, ref)
+
+
+def test_min_radius_widens_the_peak_of_tiny_objects_only():
+    # a 1 x 2.5-cell pedestrian (4 x 10 input pixels): CenterNet radius int(0.66) = 0
+    tiny = [[400, 200, 404, 210]]
+    assert int(gaussian_radius(3, 1)) == 0  # ceil(2.5) x ceil(1) cells
+    assert np.count_nonzero(targets(tiny).hm) == 1
+    t = targets(tiny, min_radius=1)
+    assert np.count_nonzero(t.hm[0]) == 9  # a 3 x 3 window around the centre cell
+    assert t.hm[0, 51, 100] == 1.0
+    assert t.hm[0, 51, 101] == pytest.approx(math.exp(-1 / (2 * 0.5**2)), rel=1e-6)  # sigma 3/6
+    # a box whose own radius (2) is larger keeps it
+    big = [[41, 82, 83, 121]]
+    np.testing.assert_array_equal(targets(big, min_radius=1).hm, targets(big).hm)
