@@ -31,6 +31,10 @@ data:
   batch_size: 4
   num_workers: 0
   max_objects: 128
+  # heatmap peaks at least 3x3 cells: CenterNet's radius is 0 for objects of about 2 x 3 cells
+  # (most pedestrians here), so a peak one cell off was a full negative (unseen 8-scene test
+  # MOTA 36.8 against 33.9 %, 2-scene 54.0 against 52.5 %, val 35.5 against 33.9 %)
+  min_radius: 1
   augment:
     scale: [0.75, 1.25]
   # many short sequences: more scenes (day, night, roads) for the same number of frames
