@@ -203,7 +203,7 @@ def cmd_track(args) -> int:
         if fixed:
             raise StcmotError(
                 f"{fixed[0]}: the checkpoint fixes the network; when tracking only "
-                "model.decode.* (top_k, score_threshold, one_per_location) can be overridden"
+                f"model.decode.* ({', '.join(type(net).DECODE_KEYS)}) can be overridden"
             )
     if args.tracker:
         overrides.insert(0, f"tracker={{name: {args.tracker}}}")

@@ -16,6 +16,8 @@ def id_colors(ids: np.ndarray) -> np.ndarray:
     """(N,) track ids -> (N, 3) uint8 BGR colours, stable per id (golden-ratio hues)."""
     import cv2
 
+    if np.size(ids) == 0:  # a frame without tracks (OpenCV refuses an empty image)
+        return np.zeros((0, 3), np.uint8)
     hue = (np.asarray(ids, np.float64) * 0.618033988749895 % 1.0 * 179).astype(np.uint8)
     hsv = np.stack([hue, np.full_like(hue, 220), np.full_like(hue, 255)], axis=-1)[
         None

@@ -388,3 +388,14 @@ def test_channels_last_gives_the_same_loss_and_gradients(tmp_path):
     assert torch.isfinite(losses[0])
     torch.testing.assert_close(losses[1], losses[0], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(grads[1], grads[0], rtol=1e-4, atol=1e-5)
+
+
+def test_drawing_a_frame_without_tracks_returns_the_image():
+    # a frame with no tracks (an untrained model, an empty road) must not stop `--video`
+    from stcmot.render import draw_frame, id_colors
+
+    assert id_colors(np.zeros(0, np.int64)).shape == (0, 3)
+    assert id_colors(np.array([1, 2])).shape == (2, 3)
+    image = np.full((20, 30, 3), 7, np.uint8)
+    out = draw_frame(image, np.zeros((0, 4)), np.zeros(0, np.int64), {})
+    np.testing.assert_array_equal(out, image)
