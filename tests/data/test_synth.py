@@ -327,6 +327,14 @@ def test_ensure_synthesized_is_a_cache_keyed_on_the_config(tmp_path):
     assert sorted(p.name for p in (root / "sequences").iterdir()) == ["synth_0000", "synth_0001"]
     assert json.loads((root / "synth.json").read_text())["config"]["seed"] == 2
 
+    # the same settings written by an older generator (other pixels): generated again
+    meta = json.loads((root / "synth.json").read_text())
+    meta["version"] = 1
+    (root / "synth.json").write_text(json.dumps(meta))
+    with pytest.warns(DataWarning, match=r"older generator \(version 1, now \d+\)"):
+        assert ensure_synthesized(root, fewer) is True
+    assert json.loads((root / "synth.json").read_text())["version"] > 1
+
     # a killed generation (synth.json is written last): generated again
     (root / "synth.json").unlink()
     with pytest.warns(DataWarning, match="is incomplete"):

@@ -46,6 +46,10 @@ _GOLDEN = 0.6180339887498949
 _NAME = re.compile(r"synth_\d{4,}")
 _TMP = ".synth-tmp"
 MIN_SIZE = 64  # px, smallest frame width or height
+# Raised whenever the same config draws different pixels or annotations, so that a cached data
+# set written by an older generator is written again (2: vans and seated people drawn apart
+# from cars and pedestrians).
+GENERATOR_VERSION = 2
 
 
 @dataclass
@@ -239,7 +243,12 @@ def synthesize(
             )
     with atomic_write(out / "synth.json", "w") as fh:
         json.dump(
-            {"generator": "stcmot.data.synth", "config": asdict(config), "sequences": facts},
+            {
+                "generator": "stcmot.data.synth",
+                "version": GENERATOR_VERSION,
+                "config": asdict(config),
+                "sequences": facts,
+            },
             fh,
             indent=1,
         )
@@ -337,8 +346,8 @@ def ensure_synthesized(out_dir: str | os.PathLike, config: SynthConfig) -> bool:
     """Write the data set unless ``out_dir`` already holds exactly this one (a cache).
 
     * ``out_dir`` missing: generate it.
-    * its ``synth.json`` was written with the same config: keep it (nothing is read or
-      written).
+    * its ``synth.json`` was written with the same config by this generator version: keep it
+      (nothing is read or written).
     * a synthetic data set of another config, or one whose writing was killed (``synth_*``
       outputs without ``synth.json``, which is written last): its ``synth_*`` outputs are
       deleted and it is generated again, with a :class:`~stcmot.errors.DataWarning`.
@@ -351,20 +360,27 @@ def ensure_synthesized(out_dir: str | os.PathLike, config: SynthConfig) -> bool:
     wanted = json.loads(json.dumps(asdict(config)))
     if out.exists():
         meta = out / "synth.json"
-        written = None
+        written = version = None
         if meta.is_file():
             try:
-                written = json.loads(meta.read_text()).get("config")
+                facts = json.loads(meta.read_text())
+                written, version = facts.get("config"), facts.get("version", 1)
             except (OSError, ValueError, AttributeError):
                 written = None
-        if written == wanted:
+        if written == wanted and version == GENERATOR_VERSION:
             return False
         ours = any(_NAME.fullmatch(p.name) for p in (out / "sequences").glob("synth_*"))
         if not ours and not meta.is_file():
             return False
         from stcmot.errors import DataWarning
 
-        why = "was written with other data.synth settings" if written else "is incomplete"
+        why = (
+            "is incomplete"
+            if not written
+            else "was written with other data.synth settings"
+            if written != wanted
+            else f"was written by an older generator (version {version}, now {GENERATOR_VERSION})"
+        )
         warnings.warn(
             f"{out}: the synthetic data set {why}: generating it again", DataWarning, stacklevel=2
         )

@@ -305,6 +305,17 @@ _BODY = [
     (0.88, 1),
     (1, 0.75),
 ]
+# A van is boxier than a car: nearly square corners.
+_VAN_BODY = [
+    (1, -0.88),
+    (0.95, -1),
+    (-0.97, -1),
+    (-1, -0.94),
+    (-1, 0.94),
+    (-0.97, 1),
+    (0.95, 1),
+    (1, 0.88),
+]
 _DARK = (38, 40, 44)
 _SHADOW = (34, 36, 38)
 
@@ -328,9 +339,21 @@ def draw_actor(img: np.ndarray, a: Actors, k: int, c: np.ndarray, dim: float, ni
             ],
             _SHADOW,
         )
-        fill(img, _box(c[0] + hx, c[0] - hx, c[1] - 0.55 * hy, c[1] + 0.25 * hy), body)
-        fill(img, _box(c[0] + 0.8 * hx, c[0] - 0.8 * hx, c[1] + 0.25 * hy, c[1] + hy), accent)
-        head = (c[0], c[1] - 0.75 * hy)
+        if cat == PEOPLE:  # seated or crouching: a squat torso, legs folded forward
+            side = 1.0 if k % 2 else -1.0  # which way the person faces
+            torso = _box(
+                c[0] + 0.15 * side * hx, c[0] - 0.75 * side * hx, c[1] - 0.45 * hy, c[1] + 0.4 * hy
+            )
+            legs = _box(
+                c[0] - 0.2 * side * hx, c[0] + side * hx, c[1] + 0.35 * hy, c[1] + 0.85 * hy
+            )
+            fill(img, torso, body)
+            fill(img, legs, accent)
+            head = (c[0] - 0.3 * side * hx, c[1] - 0.68 * hy)
+        else:  # standing or walking: torso over legs
+            fill(img, _box(c[0] + hx, c[0] - hx, c[1] - 0.55 * hy, c[1] + 0.25 * hy), body)
+            fill(img, _box(c[0] + 0.8 * hx, c[0] - 0.8 * hx, c[1] + 0.25 * hy, c[1] + hy), accent)
+            head = (c[0], c[1] - 0.75 * hy)
         cv2.circle(
             img,
             (int(head[0] * 16), int(head[1] * 16)),
@@ -360,7 +383,10 @@ def draw_actor(img: np.ndarray, a: Actors, k: int, c: np.ndarray, dim: float, ni
             4,
         )
     else:
-        fill(img, _local(c, u, half, _BODY), body)
+        fill(img, _local(c, u, half, _VAN_BODY if cat == VAN else _BODY), body)
+        if cat == VAN:  # a light flat roof from the windscreen to the rear doors
+            roof = tuple(0.7 * np.asarray(body) + 0.3 * 235 * dim)
+            fill(img, _local(c, u, half, _box(-0.94, 0.6, -0.84, 0.84)), roof)
         if cat == TRUCK:
             fill(img, _local(c, u, half, _box(-0.98, 0.55, -0.97, 0.97)), accent)  # cargo box
         elif cat in (TRICYCLE, AWNING_TRICYCLE):
@@ -375,9 +401,13 @@ def draw_actor(img: np.ndarray, a: Actors, k: int, c: np.ndarray, dim: float, ni
                 fill(img, _local(c, u, half, _box(x - 0.1, x + 0.1, -1, 1)), accent)
         elif a.pattern[k] == 3:
             fill(img, _local(c, u, half, _box(-0.98, -0.1, -0.98, 0.98)), accent)
-        if cat in (CAR, VAN):
+        if cat == CAR:  # a long bonnet, windscreen and rear window
             fill(img, _local(c, u, half, _box(0.4, 0.68, -0.85, 0.85)), _DARK)  # windscreen
             fill(img, _local(c, u, half, _box(-0.8, -0.66, -0.8, 0.8)), _DARK)
+        elif cat == VAN:  # a short bonnet, a windscreen near the front, no rear window
+            fill(img, _local(c, u, half, _box(0.62, 0.86, -0.88, 0.88)), _DARK)
+            for y in (-0.72, 0.72):  # roof rails
+                fill(img, _local(c, u, half, _box(-0.9, 0.5, y - 0.06, y + 0.06)), _DARK)
         elif cat == BUS:
             for y in (-0.9, 0.9):
                 fill(
