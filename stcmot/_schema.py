@@ -71,6 +71,9 @@ class DataSection:
     # smallest heatmap Gaussian radius in output cells (official 0: CenterNet's radius, which
     # is 0 for objects of about 2 x 3 cells, so a peak one cell off is a full negative)
     min_radius: int = 0
+    # IoU that a box one Gaussian radius off its object's box still reaches (official 0.7,
+    # CenterNet's gaussian_radius); lower values give wider peaks to objects of every size
+    min_overlap: float = 0.7
     sampler: Spec = _spec("adjacent", max_gap=3)
     val_sampler: Spec = _spec("fixed", gap=1)
     augment: AugmentSection = field(default_factory=AugmentSection)

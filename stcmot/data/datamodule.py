@@ -93,6 +93,7 @@ class PairDataModule(L.LightningDataModule):
             augment=augment_config(self.cfg["augment"], train=train),
             max_objects=self.cfg["max_objects"],
             min_radius=int(self.cfg.get("min_radius", 0)),
+            min_overlap=float(self.cfg.get("min_overlap", 0.7)),
             seed=self.seed,
             reduced_decode=bool(self.cfg.get("reduced_decode", True)),
         )

@@ -45,6 +45,7 @@ class FramePairDataset(Dataset):
         augment: augmentation settings (``enabled=False`` for validation: letterbox only).
         max_objects: K, target slots per frame.
         min_radius: smallest heatmap Gaussian radius in output cells (official 0).
+        min_overlap: the IoU of CenterNet's Gaussian radius, in (0, 1) (official 0.7).
         seed: base seed of the per-item random draws (pair gap, augmentation).
         reduced_decode: decode a frame at 1/2, 1/4 or 1/8 of its size when its augmented
             letterbox shrinks it at least that much (JPEG's reduced decode: several times
@@ -68,6 +69,7 @@ class FramePairDataset(Dataset):
         augment: AugmentConfig,
         max_objects: int = 200,
         min_radius: int = 0,
+        min_overlap: float = 0.7,
         seed: int = 0,
         reduced_decode: bool = True,
     ) -> None:
@@ -83,8 +85,13 @@ class FramePairDataset(Dataset):
         self.augment = augment
         self.max_objects = int(max_objects)
         if int(min_radius) < 0:
-            raise DataError(f"min_radius must be >= 0, got {min_radius}", field="min_radius")
+            raise DataError(f"must be >= 0, got {min_radius}", field="data.min_radius")
         self.min_radius = int(min_radius)
+        if not 0.0 < float(min_overlap) < 1.0:
+            raise DataError(
+                f"must lie strictly between 0 and 1, got {min_overlap}", field="data.min_overlap"
+            )
+        self.min_overlap = float(min_overlap)
         self.seed = int(seed)
         self.reduced_decode = bool(reduced_decode) and augment.enabled
         lengths = np.array([ls.sequence.num_frames for ls in self.sequences], dtype=np.int64)
@@ -166,6 +173,7 @@ class FramePairDataset(Dataset):
             input_size=output_size(self.augment, self.input_size),
             max_objects=self.max_objects,
             min_radius=self.min_radius,
+            min_overlap=self.min_overlap,
         )
 
 

@@ -216,3 +216,33 @@ def test_reduced_decode_is_off_for_validation_and_when_it_would_lose_detail(synt
         assert all(torch.equal(a["cur"][k], b["cur"][k]) for k in a["cur"])
     val = _dm(synth_root, f"data.val={synth_root}/train").datasets["val"]
     assert not val.reduced_decode
+
+
+def test_heatmap_width_settings_reach_the_targets(synth_root):
+    def nonzero(*overrides):
+        dm = _dm(synth_root, "data.augment.enabled=false", *overrides)
+        item = dm.datasets["train"][5]["cur"]
+        return int(torch.count_nonzero(item["hm"])), item
+
+    base, plain = nonzero("data.min_radius=0", "data.min_overlap=0.7")
+    for setting in ("data.min_radius=2", "data.min_overlap=0.1"):
+        wide, item = nonzero("data.min_radius=0", "data.min_overlap=0.7", setting)
+        assert wide > base, setting
+        np.testing.assert_array_equal(item["ind"], plain["ind"])  # the same objects, centres
+        m = item["mask"].bool()
+        assert torch.all(item["hm"].flatten(1)[item["cls"][m], item["ind"][m]] == 1.0)
+
+
+@pytest.mark.parametrize("value", [0, 1, 1.5, -0.2])
+def test_min_overlap_outside_the_open_unit_interval_is_refused(synth_root, value):
+    from stcmot.errors import DataError
+
+    with pytest.raises(DataError, match="^data.min_overlap: must lie strictly between 0 and 1"):
+        _dm(synth_root, f"data.min_overlap={value}")
+
+
+def test_negative_min_radius_is_refused_naming_the_recipe_field(synth_root):
+    from stcmot.errors import DataError
+
+    with pytest.raises(DataError, match="^data.min_radius: must be >= 0, got -1"):
+        _dm(synth_root, "data.min_radius=-1")

@@ -180,3 +180,12 @@ def test_min_radius_widens_the_peak_of_tiny_objects_only():
     # a box whose own radius (2) is larger keeps it
     big = [[41, 82, 83, 121]]
     np.testing.assert_array_equal(targets(big, min_radius=1).hm, targets(big).hm)
+
+
+def test_lower_min_overlap_widens_the_peaks_of_every_size():
+    # o = 0.5 against 0.7 for a 10 x 10-cell box: case 3 r = (-20 + sqrt(400 + 400)) / 2 = 4.14
+    # against 2.73, so the radius goes from 2 to 4 (a 9 x 9 window instead of 5 x 5)
+    assert gaussian_radius(10, 10, 0.5) == pytest.approx((-20 + math.sqrt(800)) / 2)
+    box = [[400, 200, 440, 240]]  # 10 x 10 output cells
+    assert np.count_nonzero(targets(box).hm) == 5 * 5
+    assert np.count_nonzero(targets(box, min_overlap=0.5).hm) == 9 * 9
