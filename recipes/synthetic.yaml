@@ -10,7 +10,7 @@ model:
   backbone: {name: "timm:regnetx_002"}
   head_conv: 64
   reid_dim: 64     # the paper's 128 costs about 11 % more per step here (TEBM, ReID, TDRM)
-  channels_last: true   # 1.25x faster bf16 steps on this CPU (oneDNN's layout)
+  channels_last: auto   # NHWC with bf16 (1.25x faster steps on an AMX CPU), NCHW in fp32
   # one detection per map position, its best class: a vehicle the network finds half car,
   # half van is not reported twice (the weaker one a false positive of Task 4b)
   decode: {one_per_location: true}
@@ -51,9 +51,9 @@ trainer:
   max_epochs: 12   # of 120 steps
   accelerator: cpu
   devices: 1
-  # bf16 autocast: 1.6x faster steps on CPUs with AMX / AVX512-BF16 (this one); on a CPU
-  # without them use trainer.precision=32
-  precision: bf16-mixed
+  # auto: bf16 autocast where the CPU computes bf16 natively (AMX / AVX512-BF16: 1.6x faster
+  # steps), fp32 where it would be emulated (an AVX2-only CPU: several times slower)
+  precision: auto
   log_every_n_steps: 10
   check_val_every_n_epoch: 4   # validation (and the tracking of the val split) costs CPU time
 

@@ -96,8 +96,9 @@ class ModelSection:
     loss: dict = field(default_factory=dict)
     decode: dict = field(default_factory=dict)
     # fit/validate/test run the network on channels-last (NHWC) tensors: the faster layout of
-    # oneDNN (CPU) and cuDNN convolutions, about 1.25x per training step with bf16 on this CPU
-    channels_last: bool = False
+    # oneDNN (CPU) and cuDNN convolutions with 16-bit autocast (about 1.25x per bf16 training
+    # step on an AMX CPU), but slower in fp32 on an AVX2 one; auto: on with 16-bit autocast
+    channels_last: bool | Literal["auto"] = False
 
 
 @dataclass

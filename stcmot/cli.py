@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import sys
 import warnings
 from collections.abc import Sequence
@@ -346,8 +347,18 @@ def _show_warning(default, message, category, filename, lineno, file=None, line=
     print(f"stcmot: warning: {text}", file=sys.stderr if file is None else file)
 
 
+def _passive_openmp() -> None:
+    """Let OpenMP's idle threads sleep rather than spin (``OMP_WAIT_POLICY=PASSIVE``) unless the
+    user chose a policy. On a 2-core machine the spinning threads took the cores the work
+    needed: a training step of the ``synthetic`` recipe ran in 4.2 s instead of 8.8 s. Only
+    effective before torch is imported (the CLI's own process)."""
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 2 user error, 130 interrupted)."""
+    _passive_openmp()
     with warnings.catch_warnings():
         warnings.showwarning = functools.partial(_show_warning, warnings.showwarning)
         return _main(argv)

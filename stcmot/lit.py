@@ -9,6 +9,7 @@ import lightning as L
 import torch
 from torchvision.ops import box_iou
 
+from stcmot._hardware import resolve_channels_last
 from stcmot.errors import StcmotError
 from stcmot.losses import STCMOTLoss
 from stcmot.models.network import build_network
@@ -81,7 +82,7 @@ class STCMOTModule(L.LightningModule):
         self.net = net if net is not None else build_network(model, recipe["data"]["input_size"])
         self.loss = STCMOTLoss(num_ids, int(model["reid_dim"]), **dict(model.get("loss") or {}))
         self.optim_cfg = dict(recipe["optim"])
-        self.channels_last = bool(model.get("channels_last", False))
+        self.channels_last = resolve_channels_last(model, recipe.get("trainer") or {})
         self.val_threshold = 0.4  # official high-score band
         self._val_counts = [0, 0, 0]
 

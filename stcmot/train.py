@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 from typing import Any
 
+from stcmot._hardware import resolve_precision
 from stcmot.errors import StcmotError
 
 RUN_DIR_ENV = "STCMOT_RUN_DIR"  # DDP children reuse the run folder rank 0 created
@@ -201,6 +202,8 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
     if tracking is not None:
         callbacks.append(tracking)
     trainer_cfg = _container(cfg)["trainer"]
+    if "precision" in trainer_cfg:  # stcmot's "auto": the fast one on this machine
+        trainer_cfg["precision"] = resolve_precision(trainer_cfg)
     plugins = trainer_cfg.pop("plugins", None) or []
     plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
     if not any(_is_checkpoint_io(p) for p in plugins):
