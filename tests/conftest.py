@@ -10,7 +10,7 @@ import pytest
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "2")
 # idle OpenMP threads sleep instead of spinning, as the stcmot CLI sets it (2 to 3x faster
-# training steps on a 2-core machine); effective because torch is not imported yet
+# training steps on a 2-core machine shared with another process); torch is not imported yet
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 REPO = Path(__file__).resolve().parents[1]

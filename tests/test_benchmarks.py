@@ -64,7 +64,9 @@ def rows(out: str, title: str) -> list[list[str]]:
     return body
 
 
-@pytest.mark.parametrize("script", ["model.py", "data.py", "eval.py", "trackers.py"])
+@pytest.mark.parametrize(
+    "script", ["model.py", "data.py", "eval.py", "trackers.py", "train_step.py"]
+)
 def test_help(script):
     assert "usage:" in run(script, "--help", timeout=60)
 
@@ -243,3 +245,45 @@ def test_trackers_stream_table(uavdt_root):
     # each peer is either in the table or listed as missing with its install command
     for peer in ("trackers ByteTrack", "sv.ByteTrack", "norfair (IoU)"):
         assert peer in body or f"# {peer}: not" in out
+
+
+def test_train_step_times_variants_side_by_side(tmp_path):
+    out = run(
+        "train_step.py",
+        "--override",
+        f"data.train={tmp_path}/data/train",
+        "--override",
+        "data.synth={sequences: 2, frames: 3, size: [160, 96], seed: 1}",
+        "--override",
+        "data.input_size=[64,96]",
+        "--override",
+        "data.batch_size=2",
+        "--override",
+        "model.backbone={name: tiny}",
+        "--override",
+        "model.head_conv=8",
+        "--variant",
+        "trainer.precision=32-true",
+        "--variant",
+        "trainer.precision=32-true,model.channels_last=true,model.head_conv=4",
+        "--rounds",
+        "1",
+        "--steps",
+        "1",
+    )
+    title = "## Training step: synthetic"
+    assert columns(out, title) == [
+        "variant",
+        "precision",
+        "layout",
+        "s/step (median)",
+        "s/step (best)",
+        "vs first",
+    ]
+    body = rows(out, title)
+    assert [r[:3] for r in body] == [
+        ["trainer.precision=32-true", "32-true", "NCHW"],
+        ["trainer.precision=32-true,model.channels_last=true,model.head_conv=4", "32-true", "NHWC"],
+    ]
+    assert float(body[0][5]) == 1.0 and float(body[1][3]) > 0
+    assert "2 pairs per step, input [64, 96]" in out
