@@ -320,6 +320,12 @@ def cmd_version(args) -> int:
 
         cuda = torch.version.cuda if torch.cuda.is_available() else "not available"
         print(f"torch {torch.__version__} (CUDA {cuda})")
+        from stcmot._hardware import cpu_has_native_bf16, resolve_precision
+
+        bf16 = "yes" if cpu_has_native_bf16() else "no (emulated, slow)"
+        print(
+            f"cpu bf16 {bf16}; trainer.precision auto -> {resolve_precision({'precision': 'auto'})}"
+        )
     except ImportError:  # pragma: no cover
         print("torch not installed")
     return 0

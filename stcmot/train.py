@@ -203,7 +203,12 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
         callbacks.append(tracking)
     trainer_cfg = _container(cfg)["trainer"]
     if "precision" in trainer_cfg:  # stcmot's "auto": the fast one on this machine
-        trainer_cfg["precision"] = resolve_precision(trainer_cfg)
+        chosen = resolve_precision(trainer_cfg)
+        if trainer_cfg["precision"] == "auto":
+            from lightning.pytorch.utilities import rank_zero_info
+
+            rank_zero_info(f"trainer.precision auto: {chosen} on this machine")
+        trainer_cfg["precision"] = chosen
     plugins = trainer_cfg.pop("plugins", None) or []
     plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
     if not any(_is_checkpoint_io(p) for p in plugins):

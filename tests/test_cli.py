@@ -94,10 +94,17 @@ def test_fit_checks_the_recipe_first(capsys):
 
 
 def test_version(capsys):
+    import torch
+
     import stcmot
+    from stcmot._hardware import cpu_has_native_bf16
 
     code, out, _ = run(capsys, "version")
     assert code == 0 and out.splitlines()[0] == f"stcmot {stcmot.__version__}"
+    # what trainer.precision=auto becomes here (no GPU in the tests' machines)
+    if not torch.cuda.is_available():
+        auto = "bf16-mixed" if cpu_has_native_bf16() else "32-true"
+        assert out.splitlines()[-1].endswith(f"trainer.precision auto -> {auto}")
 
 
 def test_console_script_installed():
