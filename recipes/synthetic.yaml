@@ -1,8 +1,8 @@
 # A CPU-sized run on synthetic UAV video (written by `stcmot synth` on first use, no download):
 # both temporal heads, a small backbone, the 10 VisDrone classes (evaluated on the 5 of Task 4b,
-# as in the paper), 64-d embeddings, bf16 autocast, channels-last tensors, a short schedule.
-# Trains in 14 to 23 minutes on 2 CPU cores, depending on the host (docs/training.md has what
-# it reaches).
+# as in the paper), 64-d embeddings, bf16 autocast and channels-last tensors where the CPU
+# computes bf16 natively (fp32 elsewhere), a short schedule. Trains in 14 to 23 minutes on
+# 2 CPU cores with AMX, about 80 on an AVX2-only one (docs/training.md has what it reaches).
 base: visdrone
 name: synthetic
 
