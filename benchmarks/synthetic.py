@@ -37,6 +37,9 @@ import tempfile
 import time
 from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import conditions  # noqa: E402
+
 
 def _run(cmd: list[str]) -> None:
     print("$ " + shlex.join(cmd), flush=True)
@@ -196,7 +199,14 @@ def main() -> int:
             ("  precision / recall", pct(overall["Precision"], overall["Recall"]), ""),
             ("  ID switches / GT boxes", f"{overall['IDSW']} / {overall['GT']}", ""),
         ]
+    from stcmot._hardware import cpu_has_native_bf16, resolve_precision
+
     print(f"\nrun: {run}")
+    print(conditions())
+    precision = resolve_precision(OmegaConf.to_container(recipe.trainer))
+    print(
+        f"# native bf16 on this CPU: {cpu_has_native_bf16()}; trainer.precision here: {precision}"
+    )
     print(f"| {'measure':<44} | {'value':<18} | goal |")
     print(f"|{'-' * 46}|{'-' * 20}|------|")
     for label, value, goal in rows:

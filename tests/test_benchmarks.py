@@ -189,6 +189,7 @@ def test_synthetic_goal_script_fits_tracks_and_scores(tmp_path):
     assert "unseen test (seed 77, 1 x 4) MOTA / IDF1" in table and "val MOTA / IDF1" in table
     assert "unseen test (seed 5, 1 x 3) MOTA / IDF1" in table
     assert "--no-progress tracker.track_thresh=0.3" in out  # the track override is used
+    assert "trainer.precision here: 32" in out and "CPUs; load average" in out
 
 
 def test_trackers_scaling_without_ground_truth(tmp_path):
