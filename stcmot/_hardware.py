@@ -2,8 +2,8 @@
 ``model.channels_last``.
 
 bf16 autocast is 1.6x faster per training step on a CPU with native bf16 arithmetic (AMX or
-AVX512-BF16) and 7x slower on one without (an AVX2-only CPU emulates it: 25 s instead of 3.4 s
-per step of the ``synthetic`` recipe), so a recipe that should train anywhere asks for ``auto``
+AVX512-BF16) and 10x slower on one without (an AVX2-only CPU emulates it: 25 s instead of
+2.4 s per step of the ``synthetic`` recipe), so a recipe that should train anywhere asks for ``auto``
 instead of naming one.
 """
 
@@ -76,7 +76,7 @@ def is_mixed(precision: str) -> bool:
 
 def resolve_channels_last(model: Mapping[str, Any], trainer: Mapping[str, Any]) -> bool:
     """``model.channels_last``; ``auto``: on with 16-bit autocast (oneDNN's AMX and cuDNN's
-    tensor-core kernels prefer NHWC), off in fp32 (where NCHW was 1.24x faster per step on an
+    tensor-core kernels prefer NHWC), off in fp32 (where NCHW was 1.14x to 1.24x faster per step on an
     AVX2 CPU)."""
     value = model.get("channels_last", False)
     if value == "auto":

@@ -29,7 +29,9 @@ def test_step_matches_the_two_frame_forward(heads):
         plain = net.previous_outputs(fm)
         streamed = net.current_outputs(fm, net.previous_outputs(net.backbone(x[0])), plain)
     for key in ("hm", "wh", "reg", "id"):
-        torch.testing.assert_close(streamed[key], cur[key], rtol=1e-4, atol=1e-5)
+        # float32 rounding only: oneDNN picks other kernels for a batch of 2 than of 1 (an
+        # AVX2 CPU gave 1.5e-5 on one embedding value); a wrong cache differs by ~0.1
+        torch.testing.assert_close(streamed[key], cur[key], rtol=1e-3, atol=1e-4)
     net.reset()
     net.step(frames[0])
     dets = net.step(frames[1])
