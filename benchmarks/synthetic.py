@@ -31,6 +31,7 @@ import argparse
 import csv
 import json
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
@@ -140,6 +141,9 @@ def main() -> int:
     )
     parser.add_argument("overrides", nargs="*", help="recipe overrides for the fit (after --)")
     args = parser.parse_args()
+    # a SIGTERM (kill, pkill) ends the running step too: subprocess.run kills its child when
+    # an exception (here SystemExit) interrupts the wait, so no `stcmot fit` is left behind
+    signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 
     from omegaconf import OmegaConf
 
