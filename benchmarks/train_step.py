@@ -1,7 +1,8 @@
 """Seconds per training step of a recipe under sets of overrides, side by side.
 
 One real step is what `stcmot fit` does per batch: the network on a batch of frame pairs from
-the recipe's own training data (written by `stcmot synth` when the recipe says so), the real
+the recipe's own training data (written by `stcmot synth` when the recipe says so; one batch
+shared by all variants, so `data.*` settings go in `--override`), on the CPU, the real
 loss, backward and the optimizer step, under the recipe's resolved `trainer.precision`
 (bf16 autocast where the machine computes bf16 natively, with `auto`) and
 `model.channels_last`. The variants are timed in one process, round by round, so that
@@ -53,13 +54,14 @@ def parse_args(argv=None) -> argparse.Namespace:
 
 
 def _autocast(precision: str):
+    """The CPU autocast of a Lightning precision (what its precision plugin enters)."""
     import torch
 
-    if "bf16" in precision and "true" not in precision:
-        return torch.autocast("cpu", dtype=torch.bfloat16)
-    if "16" in precision and "true" not in precision:
-        return torch.autocast("cpu", dtype=torch.float16)
-    return nullcontext()
+    from stcmot._hardware import is_mixed
+
+    if not is_mixed(precision):
+        return nullcontext()
+    return torch.autocast("cpu", dtype=torch.bfloat16 if "bf16" in precision else torch.float16)
 
 
 def main(argv=None) -> int:
@@ -75,6 +77,9 @@ def main(argv=None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     variants = args.variant if args.variant is not None else [""]
+    for text in variants:  # every variant trains on the one batch loaded below
+        if any(o.strip().startswith("data.") for o in text.split(",")):
+            sys.exit(f"train_step.py: --variant {text!r}: data settings go in --override")
     base = [*args.override, "data.val=null"]
     cfg = load_recipe(args.recipe, base)
     dm = PairDataModule.from_recipe(cfg)

@@ -3,8 +3,8 @@
 
 bf16 autocast is 1.6x faster per training step on a CPU with native bf16 arithmetic (AMX or
 AVX512-BF16) and 10x slower on one without (an AVX2-only CPU emulates it: 25 s instead of
-2.4 s per step of the ``synthetic`` recipe), so a recipe that should train anywhere asks for ``auto``
-instead of naming one.
+2.4 s per step of the ``synthetic`` recipe), so a recipe that should train anywhere asks for
+``auto`` instead of naming one.
 """
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def cpu_has_native_bf16() -> bool:
             flags = f.read()
     except OSError:
         return False
-    return any(flag in flags.split() for flag in _CPU_BF16_FLAGS)
+    return not set(flags.split()).isdisjoint(_CPU_BF16_FLAGS)
 
 
 def _on_gpu(accelerator: Any) -> bool:
@@ -76,8 +76,8 @@ def is_mixed(precision: str) -> bool:
 
 def resolve_channels_last(model: Mapping[str, Any], trainer: Mapping[str, Any]) -> bool:
     """``model.channels_last``; ``auto``: on with 16-bit autocast (oneDNN's AMX and cuDNN's
-    tensor-core kernels prefer NHWC), off in fp32 (where NCHW was 1.14x to 1.24x faster per step on an
-    AVX2 CPU)."""
+    tensor-core kernels prefer NHWC), off in fp32 (where NCHW was 1.14x to 1.24x faster per
+    step on an AVX2 CPU)."""
     value = model.get("channels_last", False)
     if value == "auto":
         with warnings.catch_warnings():

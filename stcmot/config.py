@@ -415,8 +415,14 @@ def _check_semantics(tree: dict, loaded: _Loaded) -> None:
     for key in ("batch_size", "max_objects"):
         if data[key] < 1:
             fail(f"expected a positive integer, got {data[key]}", f"data.{key}")
-    if data["num_workers"] < 0:
-        fail(f"expected an integer >= 0, got {data['num_workers']}", "data.num_workers")
+    for key in ("num_workers", "min_radius"):
+        if data[key] < 0:
+            fail(f"expected an integer >= 0, got {data[key]}", f"data.{key}")
+    if not 0 < data["min_overlap"] < 1:
+        fail(
+            f"expected an IoU strictly between 0 and 1, got {data['min_overlap']}",
+            "data.min_overlap",
+        )
     if tree["optim"]["lr"] <= 0:
         fail(f"expected a positive learning rate, got {tree['optim']['lr']}", "optim.lr")
 

@@ -288,3 +288,16 @@ def test_train_step_times_variants_side_by_side(tmp_path):
     ]
     assert float(body[0][5]) == 1.0 and float(body[1][3]) > 0
     assert "2 pairs per step, input [64, 96]" in out
+
+
+def test_train_step_refuses_data_settings_per_variant():
+    # all variants train on one batch: a data.* variant would be timed on the wrong data
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "train_step.py"), "--variant", "data.batch_size=2"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=REPO,
+    )
+    assert proc.returncode != 0
+    assert "--variant 'data.batch_size=2': data settings go in --override" in proc.stderr

@@ -85,11 +85,11 @@ class FramePairDataset(Dataset):
         self.augment = augment
         self.max_objects = int(max_objects)
         if int(min_radius) < 0:
-            raise DataError(f"must be >= 0, got {min_radius}", field="data.min_radius")
+            raise DataError(f"must be >= 0, got {min_radius}", field="min_radius")
         self.min_radius = int(min_radius)
         if not 0.0 < float(min_overlap) < 1.0:
             raise DataError(
-                f"must lie strictly between 0 and 1, got {min_overlap}", field="data.min_overlap"
+                f"must lie strictly between 0 and 1, got {min_overlap}", field="min_overlap"
             )
         self.min_overlap = float(min_overlap)
         self.seed = int(seed)

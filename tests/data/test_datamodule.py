@@ -235,14 +235,42 @@ def test_heatmap_width_settings_reach_the_targets(synth_root):
 
 @pytest.mark.parametrize("value", [0, 1, 1.5, -0.2])
 def test_min_overlap_outside_the_open_unit_interval_is_refused(synth_root, value):
-    from stcmot.errors import DataError
+    from stcmot.errors import DataError, RecipeError
 
-    with pytest.raises(DataError, match="^data.min_overlap: must lie strictly between 0 and 1"):
+    # by the recipe check (where it was written, before any data work) ...
+    with pytest.raises(
+        RecipeError, match=r": data\.min_overlap: expected an IoU strictly between 0 and 1"
+    ):
         _dm(synth_root, f"data.min_overlap={value}")
+    # ... and by the dataset itself, for Python callers
+    with pytest.raises(DataError, match="^min_overlap: must lie strictly between 0 and 1"):
+        _dataset(synth_root, min_overlap=value)
 
 
 def test_negative_min_radius_is_refused_naming_the_recipe_field(synth_root):
-    from stcmot.errors import DataError
+    from stcmot.errors import DataError, RecipeError
 
-    with pytest.raises(DataError, match="^data.min_radius: must be >= 0, got -1"):
+    with pytest.raises(RecipeError, match=r": data\.min_radius: expected an integer >= 0, got -1"):
         _dm(synth_root, "data.min_radius=-1")
+    with pytest.raises(DataError, match="^min_radius: must be >= 0, got -1"):
+        _dataset(synth_root, min_radius=-1)
+
+
+def _dataset(root, **kwargs):
+    """A FramePairDataset built directly (no recipe validation in between)."""
+    from stcmot.data import SAMPLERS
+    from stcmot.data.labels import ClassMap, label_sequences
+    from stcmot.data.pairs import FramePairDataset, augment_config
+
+    data = load_recipe("synthetic", [f"data.train={root}/train"]).data
+    labelled, _ = label_sequences(
+        load_sequences(f"{root}/train"), ClassMap.from_recipe(data.classes)
+    )
+    return FramePairDataset(
+        labelled,
+        num_classes=data.num_classes,
+        input_size=(64, 96),
+        sampler=SAMPLERS.build("adjacent"),
+        augment=augment_config(data.augment, train=True),
+        **kwargs,
+    )
