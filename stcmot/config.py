@@ -425,6 +425,22 @@ def _check_semantics(tree: dict, loaded: _Loaded) -> None:
         )
     if tree["optim"]["lr"] <= 0:
         fail(f"expected a positive learning rate, got {tree['optim']['lr']}", "optim.lr")
+    weights = (tree["model"].get("loss") or {}).get("hm_class_weights")
+    if weights is not None and weights != "balanced":
+        n = data["num_classes"]
+        if not (
+            isinstance(weights, list)
+            and len(weights) == n
+            and all(
+                isinstance(w, (int, float)) and not isinstance(w, bool) and 0 < w < float("inf")
+                for w in weights
+            )
+        ):
+            fail(
+                f"expected 'balanced' or a list of {n} positive numbers (one per class), "
+                f"got {weights}",
+                "model.loss.hm_class_weights",
+            )
 
 
 def _check_trainer(tree: dict, loaded: _Loaded) -> None:

@@ -17,21 +17,29 @@ from torch import Tensor, nn
 from stcmot.errors import StcmotError
 
 
-def focal_loss(logits: Tensor, target: Tensor, ignore: Tensor | None = None) -> Tensor:
+def focal_loss(
+    logits: Tensor,
+    target: Tensor,
+    ignore: Tensor | None = None,
+    pos_weight: Tensor | None = None,
+) -> Tensor:
     """CornerNet/CenterNet penalty-reduced focal loss, summed and divided by the positives.
 
     Args:
         logits: (B, C, H, W) heatmap logits.
         target: (B, C, H, W) Gaussian targets, exactly 1 at object centres.
         ignore: (B, H, W) 1 inside ignored regions: no negative loss there (positives count).
+        pos_weight: (C,) weight of each class's positive term (None: all 1, the official loss);
+            the divisor stays the plain number of positives.
     """
     pred = logits.float().sigmoid().clamp(1e-4, 1 - 1e-4)  # official clamp
     target = target.float()
     pos = target.eq(1).float()
     neg = 1.0 - pos
+    weighted_pos = pos if pos_weight is None else pos * pos_weight.to(pos)[None, :, None, None]
     if ignore is not None:
         neg = neg * (1.0 - ignore.float()[:, None])  # (B, 1, H, W) broadcast over classes
-    pos_loss = (torch.log(pred) * (1 - pred).pow(2) * pos).sum()
+    pos_loss = (torch.log(pred) * (1 - pred).pow(2) * weighted_pos).sum()
     neg_loss = (torch.log(1 - pred) * pred.pow(2) * (1 - target).pow(4) * neg).sum()
     num_pos = pos.sum()
     return -(pos_loss + neg_loss) / num_pos.clamp(min=1.0)
@@ -51,6 +59,16 @@ def reg_l1_loss(pred: Tensor, ind: Tensor, mask: Tensor, target: Tensor) -> Tens
     return (torch.abs(got * m - target.float() * m)).sum() / (m.sum() + 1e-4)
 
 
+def balanced_class_weights(counts: Sequence[int], power: float = 0.5) -> list[float]:
+    """Heatmap positive weights ``(n_max / n_c) ** power`` from per-class box counts.
+
+    The most frequent class gets 1, rarer ones more (``power`` 0.5: the square root of the
+    frequency ratio); a class with no boxes gets 1 (it has no positives to weigh).
+    """
+    top = max([int(n) for n in counts] + [1])
+    return [round((top / n) ** power, 4) if n > 0 else 1.0 for n in map(int, counts)]
+
+
 class STCMOTLoss(nn.Module):
     """The whole training loss, with its learnable parts (ReID classifiers, s_det, s_id).
 
@@ -62,6 +80,10 @@ class STCMOTLoss(nn.Module):
         classifier: ``per_class`` (official: one Linear per class and a separate set for frame
             t-1) or ``single`` (paper: one classifier over all identities, both frames).
         wh_weight, off_weight, hm_weight: detection term weights (official 0.1, 1, 1).
+        hm_class_weights: one weight per class for the heatmap loss's positive term, both
+            frames (None: all 1, official). Weights above 1 raise the scores of rare classes;
+            a recipe's ``balanced`` is turned into :func:`balanced_class_weights` of the
+            training split's box counts by `stcmot fit`.
         s_det, s_id: initial uncertainty parameters (official -1.85, -1.05).
         id_norm: ``official`` (mean CE divided again by the sample count) or ``mean``.
     """
@@ -76,6 +98,7 @@ class STCMOTLoss(nn.Module):
         wh_weight: float = 0.1,
         off_weight: float = 1.0,
         hm_weight: float = 1.0,
+        hm_class_weights: Sequence[float] | None = None,
         s_det: float = -1.85,
         s_id: float = -1.05,
         id_norm: str = "official",
@@ -91,6 +114,25 @@ class STCMOTLoss(nn.Module):
                     f"expected one of {valid}, got {value!r}", field=f"model.loss.{name}"
                 )
         self.num_ids = [int(n) for n in num_ids]
+        weights = None
+        if isinstance(hm_class_weights, str):
+            raise StcmotError(
+                f"{hm_class_weights!r} is resolved from the training split by `stcmot fit`; "
+                "pass one weight per class (see balanced_class_weights)",
+                field="model.loss.hm_class_weights",
+            )
+        if hm_class_weights is not None:
+            weights = [float(w) for w in hm_class_weights]
+            if len(weights) != len(self.num_ids) or not all(
+                math.isfinite(w) and w > 0 for w in weights
+            ):
+                raise StcmotError(
+                    f"expected {len(self.num_ids)} positive weights (one per class), "
+                    f"got {list(hm_class_weights)}",
+                    field="model.loss.hm_class_weights",
+                )
+            weights = torch.tensor(weights)
+        self.register_buffer("hm_class_weights", weights, persistent=False)
         self.variant, self.classifier, self.id_norm = variant, classifier, id_norm
         self.wh_weight, self.off_weight, self.hm_weight = wh_weight, off_weight, hm_weight
         self.s_det = nn.Parameter(torch.tensor(float(s_det)))
@@ -157,8 +199,9 @@ class STCMOTLoss(nn.Module):
             with_id: False skips the ReID term (validation on identities the classifiers never saw).
         """
         prev, cur = batch["prev"], batch["cur"]
-        hm = focal_loss(cur_out["hm"], cur["hm"], cur.get("ignore"))
-        pre_hm = focal_loss(prev_out["hm"], prev["hm"], prev.get("ignore"))
+        w = self.hm_class_weights
+        hm = focal_loss(cur_out["hm"], cur["hm"], cur.get("ignore"), w)
+        pre_hm = focal_loss(prev_out["hm"], prev["hm"], prev.get("ignore"), w)
         wh = reg_l1_loss(cur_out["wh"], cur["ind"], cur["mask"], cur["wh"])
         off = reg_l1_loss(cur_out["reg"], cur["ind"], cur["mask"], cur["reg"])
         det = self.hm_weight * hm + self.wh_weight * wh + self.off_weight * off

@@ -272,6 +272,7 @@ def fit(
     dm = PairDataModule(cfg.data, seed=int(cfg.seed))
     dm.prepare_data()
     dm.setup("fit")
+    _resolve_class_weights(cfg, recipe, dm.class_counts)
     module = STCMOTModule(recipe, dm.num_ids, net=net)
     if init:
         from stcmot.models.api import read_training_checkpoint
@@ -294,6 +295,24 @@ def fit(
         else:
             os.environ[RUN_DIR_ENV] = previous
     return run_dir
+
+
+def _resolve_class_weights(cfg, recipe: dict, counts: list[int]) -> None:
+    """``model.loss.hm_class_weights: balanced`` -> the weights of the training split's box
+    counts, written into the recipe (and so into the run's config.yaml and checkpoints)."""
+    loss = recipe["model"].get("loss") or {}
+    if loss.get("hm_class_weights") != "balanced":
+        return
+    from stcmot.losses import balanced_class_weights
+
+    weights = balanced_class_weights(counts)
+    loss["hm_class_weights"] = weights
+    cfg.model.loss.hm_class_weights = weights
+    from lightning.pytorch.utilities import rank_zero_info
+
+    rank_zero_info(
+        f"model.loss.hm_class_weights balanced: {weights} (training boxes per class {counts})"
+    )
 
 
 def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:

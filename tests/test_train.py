@@ -107,6 +107,42 @@ def test_second_fit_gets_a_fresh_run_folder(trained, capsys):
     assert (run.parent / "synthetic-2" / "checkpoints" / "last.ckpt").is_file()
 
 
+def test_balanced_class_weights_are_resolved_into_the_run(trained, capsys):
+    from omegaconf import OmegaConf
+
+    from stcmot.losses import balanced_class_weights
+
+    tmp, run = trained
+    name = "balanced"
+    assert (
+        main(
+            _args(
+                tmp,
+                "trainer.limit_train_batches=1",
+                "trainer.limit_val_batches=0",
+                "model.loss.hm_class_weights=balanced",
+                "--name",
+                name,
+            )
+        )
+        == 0
+    )
+    # the training split's trained boxes per class, counted from its annotation files
+    counts = np.zeros(11, np.int64)
+    for f in (tmp / "data" / "train" / "annotations").glob("*.txt"):
+        rows = np.loadtxt(f, delimiter=",", ndmin=2)
+        rows = rows[(rows[:, 6] > 0) & (rows[:, 9] < 2)]  # score 0 / heavy occlusion: ignored
+        counts += np.bincount(rows[:, 7].astype(int), minlength=11)
+    expected = balanced_class_weights(counts[1:].tolist())
+    assert max(expected) > 1.0  # the tiny split is unbalanced, so the test can tell
+    saved = OmegaConf.load(run.parent / name / "config.yaml")
+    assert list(saved.model.loss.hm_class_weights) == expected
+    ckpt = torch.load(
+        run.parent / name / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False
+    )
+    assert ckpt["hyper_parameters"]["recipe"]["model"]["loss"]["hm_class_weights"] == expected
+
+
 def test_load_model_rejects_non_checkpoints(tmp_path):
     bad = tmp_path / "x.ckpt"
     bad.write_bytes(b"not a checkpoint")

@@ -6,6 +6,7 @@ from pathlib import Path
 from typing import Any
 
 import lightning as L
+import numpy as np
 import torch
 from torch.utils.data import DataLoader
 
@@ -23,7 +24,8 @@ class PairDataModule(L.LightningDataModule):
         seed: base seed of the per-item draws (the recipe's ``seed``).
 
     After ``setup("fit")``, :attr:`num_ids` holds the number of training identities of each
-    class (the size of each class's ReID classifier).
+    class (the size of each class's ReID classifier) and :attr:`class_counts` the number of
+    trained boxes of each class over all training frames.
     """
 
     def __init__(self, data: Any, seed: int = 0) -> None:
@@ -36,6 +38,7 @@ class PairDataModule(L.LightningDataModule):
         self.seed = int(seed)
         self.class_map = ClassMap.from_recipe(self.cfg["classes"], self.cfg["untrained"])
         self.num_ids: list[int] | None = None
+        self.class_counts: list[int] | None = None  # trained boxes per class (training split)
         self.datasets: dict[str, FramePairDataset] = {}
 
     @classmethod
@@ -84,6 +87,10 @@ class PairDataModule(L.LightningDataModule):
         labelled, num_ids = self._labelled(split)
         if train:
             self.num_ids = num_ids
+            counts = np.zeros(self.class_map.num_classes, dtype=np.int64)
+            for seq in labelled:
+                counts += np.bincount(seq.cls, minlength=len(counts))[: len(counts)]
+            self.class_counts = [int(n) for n in counts]
         spec = self.cfg["sampler"] if train else self.cfg["val_sampler"]
         return FramePairDataset(
             labelled,
