@@ -134,6 +134,10 @@ def out_of_memory_hint(cfg, stage: str):
         h, w = data.input_size
         batch = data.batch_size if stage == "fit" else (data.val_batch_size or data.batch_size)
         precision = trainer.get("precision", "32")
+        if precision == "auto":  # say what it was on this machine
+            from stcmot._hardware import resolve_precision
+
+            precision = f"auto ({resolve_precision(_container(trainer))})"
         first = " ".join(str(exc).split())[:120]
         raise StcmotError(
             f"out of accelerator memory in {stage} at data.batch_size={batch} (per device), "

@@ -136,3 +136,8 @@ def test_out_of_memory_names_batch_and_input_size(data_root, tmp_path, capsys):
     assert err[0].startswith("stcmot: error: data.batch_size: out of accelerator memory in fit")
     assert "data.batch_size=2 (per device), data.input_size=[128, 192]" in err[0]
     assert "Tried to allocate 2.00 GiB" in err[0] and "accumulate_grad_batches" in err[0]
+    # the recipe's `auto` precision is shown with what it resolved to on this machine
+    from stcmot._hardware import resolve_precision
+
+    resolved = resolve_precision({"precision": "auto", "accelerator": "cpu"})
+    assert f"trainer.precision=auto ({resolved})" in err[0]
