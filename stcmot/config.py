@@ -463,6 +463,25 @@ def _check_trainer(tree: dict, loaded: _Loaded) -> None:
             )
 
 
+def _check_loss(tree: dict, loaded: _Loaded) -> None:
+    """Every ``model.loss`` key must be a :class:`~stcmot.losses.STCMOTLoss` argument."""
+    from stcmot.losses import STCMOTLoss
+
+    params = inspect.signature(STCMOTLoss.__init__).parameters
+    accepted = [k for k in params if k not in ("self", "num_ids", "dim")]
+    for k in tree["model"].get("loss") or {}:
+        if k not in accepted:
+            close = difflib.get_close_matches(str(k), accepted, n=3, cutoff=0.6)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            file, line = loaded.where(f"model.loss.{k}")
+            raise RecipeError(
+                f"not a loss setting{hint} (settings: {', '.join(accepted)})",
+                file=file,
+                line=line,
+                field=f"model.loss.{k}",
+            )
+
+
 def _plugin_values(tree: dict) -> Iterable[tuple[str, Any, str]]:
     for pattern, kind in _schema.PLUGIN_SPECS.items():
         head, _, tail = pattern.partition(".*")
@@ -569,6 +588,7 @@ def load_recipe(
     _check_semantics(resolved, loaded)
     if check_trainer:
         _check_trainer(resolved, loaded)
+        _check_loss(resolved, loaded)
     if plugins is None or list(plugins):
         check_plugins(resolved, plugins, loaded)
     cfg = OmegaConf.create(resolved)

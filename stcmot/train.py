@@ -276,7 +276,8 @@ def fit(
     dm = PairDataModule(cfg.data, seed=int(cfg.seed))
     dm.prepare_data()
     dm.setup("fit")
-    _resolve_class_weights(cfg, recipe, dm.class_counts)
+    if _resolve_class_weights(cfg, dm.class_counts):
+        recipe = _container(cfg)
     module = STCMOTModule(recipe, dm.num_ids, net=net)
     if init:
         from stcmot.models.api import read_training_checkpoint
@@ -301,22 +302,23 @@ def fit(
     return run_dir
 
 
-def _resolve_class_weights(cfg, recipe: dict, counts: list[int]) -> None:
+def _resolve_class_weights(cfg, counts: list[int]) -> bool:
     """``model.loss.hm_class_weights: balanced`` -> the weights of the training split's box
-    counts, written into the recipe (and so into the run's config.yaml and checkpoints)."""
-    loss = recipe["model"].get("loss") or {}
-    if loss.get("hm_class_weights") != "balanced":
-        return
+    counts, written into ``cfg`` (and so into the run's config.yaml and checkpoints).
+    Returns whether ``cfg`` changed."""
+    if (cfg.model.get("loss") or {}).get("hm_class_weights") != "balanced":
+        return False
+    from lightning.pytorch.utilities import rank_zero_info
+
     from stcmot.losses import balanced_class_weights
 
     weights = balanced_class_weights(counts)
-    loss["hm_class_weights"] = weights
     cfg.model.loss.hm_class_weights = weights
-    from lightning.pytorch.utilities import rank_zero_info
 
     rank_zero_info(
         f"model.loss.hm_class_weights balanced: {weights} (training boxes per class {counts})"
     )
+    return True
 
 
 def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:

@@ -198,4 +198,16 @@ def test_recipe_check_names_the_line_of_bad_class_weights(tmp_path, value):
     err = exc.value
     assert (err.file, err.line, err.field) == (str(path), 4, "model.loss.hm_class_weights")
     assert "expected 'balanced' or a list of 10 positive numbers" in err.one_line()
-    assert load_recipe(path.parent / "w.yaml", ["model.loss.hm_class_weights=balanced"])
+    # 'balanced' is accepted (resolved later by fit)
+    cfg = load_recipe(path, ["model.loss.hm_class_weights=balanced"])
+    assert cfg.model.loss.hm_class_weights == "balanced"
+
+
+def test_unknown_loss_setting_names_file_line_and_suggests(tmp_path):
+    path = tmp_path / "typo.yaml"
+    path.write_text("base: synthetic\nmodel:\n  loss:\n    wh_wieght: 1.0\n")
+    with pytest.raises(RecipeError) as exc:
+        load_recipe(path)
+    err = exc.value
+    assert (err.file, err.line, err.field) == (str(path), 4, "model.loss.wh_wieght")
+    assert "did you mean 'wh_weight'" in err.one_line()

@@ -87,9 +87,8 @@ class PairDataModule(L.LightningDataModule):
         labelled, num_ids = self._labelled(split)
         if train:
             self.num_ids = num_ids
-            counts = np.zeros(self.class_map.num_classes, dtype=np.int64)
-            for seq in labelled:
-                counts += np.bincount(seq.cls, minlength=len(counts))[: len(counts)]
+            classes = np.concatenate([np.zeros(0, np.int64), *(seq.cls for seq in labelled)])
+            counts = np.bincount(classes, minlength=self.class_map.num_classes)
             self.class_counts = [int(n) for n in counts]
         spec = self.cfg["sampler"] if train else self.cfg["val_sampler"]
         return FramePairDataset(
