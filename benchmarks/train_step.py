@@ -103,7 +103,7 @@ def main(argv=None) -> int:
     def step(module, opt, precision) -> None:
         opt.zero_grad(set_to_none=True)
         with _autocast(precision):
-            loss, _, _ = module._step(batch, with_id=True)
+            loss, _, _ = module._step(batch, with_id=True, training=True)
         loss.backward()
         opt.step()
 

@@ -97,13 +97,18 @@ class STCMOTModule(L.LightningModule):
         image = frame["image"]
         return image.contiguous(memory_format=torch.channels_last) if self.channels_last else image
 
-    def _step(self, batch, with_id: bool):
-        prev_out, cur_out = self.net(self._images(batch["prev"]), self._images(batch["cur"]))
+    def _step(self, batch, with_id: bool, training: bool = False):
+        # training: the box branches only at the object centres the loss reads (the same
+        # values and gradients, about a tenth less work per step); validation decodes maps
+        box_at = batch["cur"]["ind"] if training else None
+        prev_out, cur_out = self.net(
+            self._images(batch["prev"]), self._images(batch["cur"]), box_at=box_at
+        )
         loss, terms = self.loss(prev_out, cur_out, batch, with_id=with_id)
         return loss, terms, cur_out
 
     def training_step(self, batch, batch_idx: int):
-        loss, terms, _ = self._step(batch, with_id=True)
+        loss, terms, _ = self._step(batch, with_id=True, training=True)
         if not torch.isfinite(loss):
             bad = [k for k, v in terms.items() if not torch.isfinite(v)]
             where = f"epoch {self.current_epoch} step {self.global_step} (terms: {', '.join(bad) or 'loss'})"

@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from stcmot.errors import StcmotError
+from stcmot.heads._common import gather_at
 
 
 def focal_loss(
@@ -45,18 +46,23 @@ def focal_loss(
     return -(pos_loss + neg_loss) / num_pos.clamp(min=1.0)
 
 
-def gather_at(maps: Tensor, ind: Tensor) -> Tensor:
-    """(B, D, H, W) maps gathered at flat indices (B, K) -> (B, K, D)."""
-    b, d = maps.shape[:2]
-    flat = maps.reshape(b, d, -1)  # (B, D, H*W)
-    return flat.gather(2, ind[:, None, :].expand(-1, d, -1)).transpose(1, 2)
-
-
 def reg_l1_loss(pred: Tensor, ind: Tensor, mask: Tensor, target: Tensor) -> Tensor:
     """L1 at the object centres, divided by 2 x the number of objects (official RegL1Loss)."""
-    got = gather_at(pred, ind).float()  # (B, K, 2)
+    return l1_at(gather_at(pred, ind), mask, target)
+
+
+def l1_at(got: Tensor, mask: Tensor, target: Tensor) -> Tensor:
+    """:func:`reg_l1_loss` of predictions already taken at the centres, (B, K, 2)."""
+    got = got.float()
     m = mask.float()[..., None].expand_as(got)
     return (torch.abs(got * m - target.float() * m)).sum() / (m.sum() + 1e-4)
+
+
+def _at_centres(out: Mapping, key: str, ind: Tensor) -> Tensor:
+    """A box branch at the object centres: ``key_at`` when the network computed it there
+    (training), else the ``key`` map gathered."""
+    at = out.get(f"{key}_at")
+    return at if at is not None else gather_at(out[key], ind)
 
 
 def balanced_class_weights(counts: Sequence[int], power: float = 0.5) -> list[float]:
@@ -202,8 +208,8 @@ class STCMOTLoss(nn.Module):
         w = self.hm_class_weights
         hm = focal_loss(cur_out["hm"], cur["hm"], cur.get("ignore"), w)
         pre_hm = focal_loss(prev_out["hm"], prev["hm"], prev.get("ignore"), w)
-        wh = reg_l1_loss(cur_out["wh"], cur["ind"], cur["mask"], cur["wh"])
-        off = reg_l1_loss(cur_out["reg"], cur["ind"], cur["mask"], cur["reg"])
+        wh = l1_at(_at_centres(cur_out, "wh", cur["ind"]), cur["mask"], cur["wh"])
+        off = l1_at(_at_centres(cur_out, "reg", cur["ind"]), cur["mask"], cur["reg"])
         det = self.hm_weight * hm + self.wh_weight * wh + self.off_weight * off
         reid = (
             self.reid_loss(prev_out["id"], cur_out["id"], prev, cur)

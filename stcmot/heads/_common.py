@@ -16,6 +16,8 @@ __all__ = [
     "HM_BIAS",
     "check_variant",
     "head_branch",
+    "branch_at",
+    "gather_at",
     "LayerNorm2d",
     "peak_nms",
     "Picks",
@@ -56,6 +58,77 @@ def head_branch(
     nn.init.zeros_(branch[0].bias)
     nn.init.constant_(branch[2].bias, final_bias)
     return branch
+
+
+def gather_at(maps: Tensor, ind: Tensor) -> Tensor:
+    """(B, D, H, W) maps gathered at flat positions (B, K) of the H x W grid -> (B, K, D)."""
+    b, d = maps.shape[:2]
+    flat = maps.reshape(b, d, -1)  # a view for NCHW tensors
+    return flat.gather(2, ind[:, None, :].expand(-1, d, -1)).transpose(1, 2)
+
+
+def branch_at(branch: nn.Module, fm: Tensor, ind: Tensor) -> Tensor:
+    """A head branch's output at a few map positions, without computing the whole map.
+
+    For a :func:`head_branch` (k x k conv with 'same' padding, ReLU, 1x1 conv) the k x k
+    neighbourhoods of the positions are gathered from ``fm`` (zeros outside the map, as the
+    padding) and both convolutions become matrix products over those positions alone: the same
+    values and gradients as ``branch(fm)`` gathered there, at a fraction of the cost when the
+    positions are few (the training loss reads ``wh`` and ``reg`` at the object centres only).
+    Any other module is run on the whole map and gathered.
+
+    Args:
+        branch: the head branch.
+        fm: (B, F, H, W) feature map.
+        ind: (B, K) int64 flat positions ``y * W + x``.
+
+    Returns:
+        (B, K, out_channels).
+    """
+    convs = _plain_branch(branch)
+    if convs is None:
+        return gather_at(branch(fm), ind)
+    first, last = convs
+    h, w = fm.shape[-2:]
+    kh, kw = first.kernel_size
+    dy, dx = torch.meshgrid(
+        torch.arange(kh, device=ind.device) - kh // 2,
+        torch.arange(kw, device=ind.device) - kw // 2,
+        indexing="ij",
+    )
+    ys = (ind // w)[..., None] + dy.reshape(-1)  # (B, K, kh * kw), taps in weight order
+    xs = (ind % w)[..., None] + dx.reshape(-1)
+    inside = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
+    taps = ys.clamp(0, h - 1) * w + xs.clamp(0, w - 1)
+    b, k = ind.shape
+    patches = gather_at(fm, taps.reshape(b, -1)).reshape(b, k, kh * kw, -1)  # (B, K, T, F)
+    patches = patches * inside[..., None].to(patches.dtype)
+    weight = first.weight.permute(0, 2, 3, 1).reshape(first.out_channels, -1)  # (hc, T * F)
+    hidden = F.linear(patches.reshape(b, k, -1), weight, first.bias).relu()
+    return F.linear(hidden, last.weight.flatten(1), last.bias)
+
+
+def _plain_branch(branch: nn.Module) -> tuple[nn.Conv2d, nn.Conv2d] | None:
+    """The two convolutions of a :func:`head_branch`-shaped module, or None for anything else."""
+    if not (isinstance(branch, nn.Sequential) and len(branch) == 3):
+        return None
+    first, act, last = branch
+    plain = (
+        type(first) is nn.Conv2d  # a subclass may change the computation
+        and type(last) is nn.Conv2d
+        and type(act) is nn.ReLU
+        and first.groups == 1
+        and first.stride == (1, 1)
+        and first.dilation == (1, 1)
+        and first.padding_mode == "zeros"
+        and all(k % 2 == 1 for k in first.kernel_size)
+        and first.padding == tuple(k // 2 for k in first.kernel_size)
+        and last.kernel_size == (1, 1)
+        and last.stride == (1, 1)
+        and last.groups == 1
+        and last.padding in ((0, 0), "valid")
+    )
+    return (first, last) if plain else None
 
 
 class LayerNorm2d(nn.LayerNorm):

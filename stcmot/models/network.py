@@ -15,6 +15,7 @@ from torch import Tensor, nn
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
+from stcmot.heads._common import branch_at
 from stcmot.models.decode import decode
 
 
@@ -36,7 +37,8 @@ class STCMOTNet(nn.Module):
 
     Outputs of :meth:`forward`: ``(prev, cur)`` dicts; ``prev`` has ``hm`` (B, C, h, w) logits
     and ``id`` (B, D, h, w) from the plain heads; ``cur`` has ``hm`` (refined by TDRM when
-    present), ``wh``, ``reg`` (B, 2, h, w) and ``id`` (boosted by TEBM when present).
+    present), ``wh``, ``reg`` (B, 2, h, w) and ``id`` (boosted by TEBM when present); with
+    ``box_at``, ``wh_at`` and ``reg_at`` (B, K, 2) replace ``wh`` and ``reg``.
     """
 
     def __init__(
@@ -104,11 +106,15 @@ class STCMOTNet(nn.Module):
         fm: Tensor,
         prev: Mapping[str, Tensor],
         plain: Mapping[str, Tensor] | None = None,
+        box_at: Tensor | None = None,
     ) -> dict[str, Tensor]:
         """Frame t: all heads, with TEBM and TDRM applied (official detach points, §1.7).
 
         ``plain``: :meth:`previous_outputs` of this same ``fm`` when already computed
         (streaming), so the ReID head and the plain heatmap are not run twice.
+        ``box_at``: (B, K) flat map positions; the ``wh`` and ``reg`` branches are then
+        evaluated there only and returned as ``wh_at`` and ``reg_at`` (B, K, 2) instead of
+        maps (training: the loss reads them at the object centres alone).
         """
         cur_id = self.reid(fm) if plain is None else plain["id"]  # (B, D, h, w)
         if self.tebm is not None:
@@ -122,13 +128,24 @@ class STCMOTNet(nn.Module):
             )
         else:
             hm = self.det.heatmap(fm) if plain is None else plain["hm"]
+        if box_at is not None:
+            return {
+                "hm": hm,
+                "wh_at": branch_at(self.det.wh, fm, box_at),
+                "reg_at": branch_at(self.det.reg, fm, box_at),
+                "id": cur_id,
+            }
         return {"hm": hm, "wh": self.det.wh(fm), "reg": self.det.reg(fm), "id": cur_id}
 
-    def forward(self, prev_images: Tensor, cur_images: Tensor) -> tuple[dict, dict]:
+    def forward(
+        self, prev_images: Tensor, cur_images: Tensor, box_at: Tensor | None = None
+    ) -> tuple[dict, dict]:
         """Both frames through the backbone in one batched call, then the heads.
 
         Args:
             prev_images, cur_images: (B, 3, H, W) float RGB in [0, 1].
+            box_at: (B, K) flat map positions: frame t's ``wh`` and ``reg`` only there
+                (:meth:`current_outputs`).
         """
         if prev_images.shape != cur_images.shape:
             raise StcmotError(
@@ -139,7 +156,7 @@ class STCMOTNet(nn.Module):
         fm = self.backbone(torch.cat([prev_images, cur_images], dim=0))  # (2B, F, h, w)
         fm_prev, fm_cur = fm[:b], fm[b:]
         prev = self.previous_outputs(fm_prev)
-        return prev, self.current_outputs(fm_cur, prev)
+        return prev, self.current_outputs(fm_cur, prev, box_at=box_at)
 
     # -- streaming inference ------------------------------------------------------------------
     def reset(self) -> None:
