@@ -373,7 +373,7 @@ def test_nonfinite_loss_stops_or_skips(tmp_path):
         assert module("skip").training_step(batch, 0) is None
 
 
-def test_channels_last_gives_the_same_loss_and_gradients(tmp_path):
+def test_channels_last_and_centre_only_box_heads_give_the_same_loss_and_gradients(tmp_path):
     # model.channels_last runs the network on NHWC tensors (a speed option): same numbers
     from omegaconf import OmegaConf
 
@@ -424,6 +424,22 @@ def test_channels_last_gives_the_same_loss_and_gradients(tmp_path):
     assert torch.isfinite(losses[0])
     torch.testing.assert_close(losses[1], losses[0], rtol=1e-5, atol=1e-5)
     torch.testing.assert_close(grads[1], grads[0], rtol=1e-4, atol=1e-5)
+
+    # the training step evaluates wh/reg at the object centres only: the same loss and
+    # gradients as the loss read from the whole maps (the validation forward)
+    assert "wh_at" in plain._step(batch, with_id=True, training=True)[2]
+    plain.zero_grad()
+    full, terms, cur_out = plain._step(batch, with_id=True, training=False)
+    assert "wh" in cur_out and "wh_at" not in cur_out
+    full.backward()
+    torch.testing.assert_close(full.detach(), losses[0], rtol=1e-6, atol=1e-6)
+    torch.testing.assert_close(
+        torch.cat([p.grad.reshape(-1) for p in plain.net.parameters() if p.grad is not None]),
+        grads[0],
+        rtol=1e-4,
+        atol=1e-5,
+    )
+    assert terms["wh"] > 0 and terms["off"] > 0
 
 
 def test_drawing_a_frame_without_tracks_returns_the_image():

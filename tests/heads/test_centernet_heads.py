@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from stcmot import HEADS, StcmotError
+from stcmot.heads._common import branch_at, gather_at, head_branch
 from stcmot.heads.centernet import CenterNetHead, ReIDHead
 
 B, F_CH, H, W = 2, 64, 16, 24
@@ -67,3 +68,37 @@ def test_build_from_spec_and_bad_head_conv() -> None:
     assert head.hm[0].in_channels == 32 and head.hm[2].out_channels == 2
     with pytest.raises(StcmotError, match="head_conv"):
         CenterNetHead(head_conv=0)
+
+
+@pytest.mark.parametrize("kernel", [3, 5])
+def test_branch_at_positions_equals_the_whole_map_gathered(kernel) -> None:
+    # the training path evaluates wh/reg at the object centres only; corners and edges
+    # exercise the zero padding of the gathered neighbourhoods
+    torch.manual_seed(0)
+    branch = head_branch(6, 5, 2).double()
+    branch[0] = torch.nn.Conv2d(6, 5, kernel, padding=kernel // 2).double()
+    fm = torch.randn(2, 6, 7, 9, dtype=torch.double, requires_grad=True)
+    ind = torch.tensor([[0, 8, 62, 31, 54], [9, 17, 45, 53, 30]])  # corners, edges, inside
+    at = branch_at(branch, fm, ind)
+    full = gather_at(branch(fm), ind)
+    assert at.shape == (2, 5, 2)
+    torch.testing.assert_close(at, full, rtol=0, atol=1e-12)
+    w = torch.randn(2, 5, 2, dtype=torch.double)
+    params = [fm, *branch.parameters()]
+    for g_at, g_full in zip(
+        torch.autograd.grad((at * w).sum(), params),
+        torch.autograd.grad((full * w).sum(), params),
+        strict=True,
+    ):
+        torch.testing.assert_close(g_at, g_full, rtol=0, atol=1e-12)
+
+
+def test_branch_at_runs_other_modules_on_the_whole_map() -> None:
+    # a branch of another shape (here with a BatchNorm) is computed in full, then gathered
+    torch.manual_seed(0)
+    branch = torch.nn.Sequential(
+        torch.nn.Conv2d(4, 3, 3, padding=1), torch.nn.BatchNorm2d(3), torch.nn.Conv2d(3, 2, 1)
+    ).eval()
+    fm = torch.randn(1, 4, 5, 6)
+    ind = torch.tensor([[0, 7, 29]])
+    torch.testing.assert_close(branch_at(branch, fm, ind), gather_at(branch(fm), ind))
