@@ -113,6 +113,9 @@ class OptimSection:
     lr_gamma: float = 0.1
     warmup_epochs: int = 0
     nonfinite: Literal["stop", "skip"] = "stop"  # a NaN/inf loss stops the run or skips the batch
+    # exponential moving average of the weights (not in the paper): validation, checkpoints
+    # and the trained model use the averaged weights; null = off (the official training)
+    ema_decay: float | None = None
 
 
 @dataclass

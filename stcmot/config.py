@@ -425,6 +425,12 @@ def _check_semantics(tree: dict, loaded: _Loaded) -> None:
         )
     if tree["optim"]["lr"] <= 0:
         fail(f"expected a positive learning rate, got {tree['optim']['lr']}", "optim.lr")
+    decay = tree["optim"]["ema_decay"]
+    if decay is not None and not 0 < decay < 1:
+        fail(
+            f"expected a decay strictly between 0 and 1 (or null: off), got {decay}",
+            "optim.ema_decay",
+        )
     weights = (tree["model"].get("loss") or {}).get("hm_class_weights")
     if weights is not None and weights != "balanced":
         n = data["num_classes"]

@@ -115,6 +115,38 @@ def save_last_callback(path: Path):
     return SaveLast()
 
 
+def ema_average(decay: float):
+    """The ``avg_fn`` of ``torch.optim.swa_utils.AveragedModel`` for a weight EMA.
+
+    After ``n`` updates the average moves towards the weights by ``1 - d``, with
+    ``d = min(decay, (1 + n) / (10 + n))``: it forgets the random initial weights within the
+    first few dozen steps instead of about ``1 / (1 - decay)``. Integer buffers (BatchNorm's
+    step counter) take the current value.
+    """
+    import torch
+
+    def average(avg: torch.Tensor, current: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
+        if not avg.is_floating_point():
+            return current
+        n = float(count)
+        return torch.lerp(avg, current, 1.0 - min(decay, (1.0 + n) / (10.0 + n)))
+
+    return average
+
+
+def ema_callback(decay: float):
+    """Lightning's ``WeightAveraging`` with :func:`ema_average` (``optim.ema_decay``).
+
+    The average is updated after each optimizer step; buffers (BatchNorm statistics) are
+    averaged too. Lightning swaps the averaged weights in for validation, saves them as the
+    checkpoint's ``state_dict`` (the training weights go to ``current_model_state``, so
+    ``--resume`` continues exactly) and leaves them in the module when training ends.
+    """
+    from lightning.pytorch.callbacks import WeightAveraging
+
+    return WeightAveraging(avg_fn=ema_average(decay))
+
+
 def _is_checkpoint_io(plugin) -> bool:
     from lightning.fabric.plugins.io.checkpoint_io import CheckpointIO
 
@@ -149,8 +181,9 @@ def out_of_memory_hint(cfg, stage: str):
         ) from None
 
 
-def make_trainer(cfg, run_dir: Path, **overrides: Any):
-    """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``."""
+def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
+    """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``
+    (``fitting``: the training-only ones too, the weight average of ``optim.ema_decay``)."""
     import lightning as L
     from lightning.pytorch.callbacks import (
         LearningRateMonitor,
@@ -205,6 +238,10 @@ def make_trainer(cfg, run_dir: Path, **overrides: Any):
     tracking = _tracking_callback(cfg)
     if tracking is not None:
         callbacks.append(tracking)
+    if fitting and cfg.optim.get("ema_decay"):
+        # after the tracking callback: its validation tracking runs with the averaged weights,
+        # which this one swaps out again at the end of the validation epoch
+        callbacks.append(ema_callback(float(cfg.optim.ema_decay)))
     trainer_cfg = _container(cfg)["trainer"]
     if "precision" in trainer_cfg:  # stcmot's "auto": the fast one on this machine
         chosen = resolve_precision(trainer_cfg)
@@ -288,7 +325,7 @@ def fit(
         )
     if run_dir is None:
         run_dir = start_run(cfg, "fit", name)
-    trainer = make_trainer(cfg, run_dir)
+    trainer = make_trainer(cfg, run_dir, fitting=True)
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
     try:

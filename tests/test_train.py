@@ -451,3 +451,54 @@ def test_drawing_a_frame_without_tracks_returns_the_image():
     image = np.full((20, 30, 3), 7, np.uint8)
     out = draw_frame(image, np.zeros((0, 4)), np.zeros(0, np.int64), {})
     np.testing.assert_array_equal(out, image)
+
+
+def test_ema_average_follows_its_recursion():
+    # optim.ema_decay: a_0 = w_0, then a_n = a_(n-1) + (1 - d_n) (w_n - a_(n-1)) with
+    # d_n = min(decay, (1 + n) / (10 + n)); BatchNorm's statistics are averaged, its counter not
+    from torch.optim.swa_utils import AveragedModel
+
+    from stcmot.train import ema_average
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.BatchNorm1d(2))
+    avg = AveragedModel(net, avg_fn=ema_average(0.5), use_buffers=True)
+    expected = None
+    for n in range(6):
+        with torch.no_grad():
+            for t in [*net.parameters(), net[1].running_mean]:
+                t.copy_(torch.randn_like(t))
+        net[1].num_batches_tracked.fill_(10 * n)
+        now = [t.clone() for t in [*net.parameters(), net[1].running_mean]]
+        if expected is None:
+            expected = now
+        else:
+            d = min(0.5, (1 + n) / (10 + n))
+            expected = [a + (1 - d) * (w - a) for a, w in zip(expected, now, strict=True)]
+        avg.update_parameters(net)
+    got = [*avg.module.parameters(), avg.module[1].running_mean]
+    for g, e in zip(got, expected, strict=True):
+        torch.testing.assert_close(g, e)
+    assert int(avg.module[1].num_batches_tracked) == 50
+
+
+def test_ema_fit_saves_the_average_and_the_training_weights(tmp_path):
+    assert main(_args(tmp_path, "optim.ema_decay=0.9", "trainer.limit_train_batches=3")) == 0
+    last = tmp_path / "runs" / "fit" / "synthetic" / "checkpoints" / "last.ckpt"
+    ckpt = torch.load(last, map_location="cpu", weights_only=False)
+    avg, current = ckpt["state_dict"], ckpt["current_model_state"]
+    assert avg.keys() == current.keys()
+    key = "net.det.hm.0.weight"
+    assert not torch.equal(avg[key], current[key])  # the average lags the training weights
+    # the trained model is the average
+    assert torch.equal(load_model(last).det.hm[0].weight, avg[key])
+
+
+def test_ema_decay_is_checked_with_the_recipe():
+    from stcmot.config import load_recipe
+    from stcmot.errors import RecipeError
+
+    with pytest.raises(RecipeError) as info:
+        load_recipe("synthetic", ["optim.ema_decay=1.5"])
+    assert info.value.field == "optim.ema_decay" and "strictly between 0 and 1" in str(info.value)
+    assert load_recipe("synthetic", ["optim.ema_decay=0.999"]).optim.ema_decay == 0.999

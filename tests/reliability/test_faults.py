@@ -62,9 +62,10 @@ def _weights(run):
     return ckpt, ckpt["state_dict"]
 
 
-def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(data_root, tmp_path):
+@pytest.mark.parametrize("extra", [(), ("optim.ema_decay=0.99",)], ids=["plain", "ema"])
+def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(data_root, tmp_path, extra):
     done = subprocess.run(
-        _fit_cmd(data_root, tmp_path / "a"), env=_env(), capture_output=True, text=True
+        _fit_cmd(data_root, tmp_path / "a", *extra), env=_env(), capture_output=True, text=True
     )
     assert done.returncode == 0, done.stderr[-2000:]
     ref_ckpt, ref = _weights(tmp_path / "a" / "fit" / "synthetic")
@@ -73,7 +74,7 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(data_root, tm
     run = tmp_path / "b" / "fit" / "synthetic"
     last = run / "checkpoints" / "last.ckpt"
     proc = subprocess.Popen(
-        _fit_cmd(data_root, tmp_path / "b"),
+        _fit_cmd(data_root, tmp_path / "b", *extra),
         env=_env(),
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -106,6 +107,11 @@ def test_sigkill_mid_epoch_then_resume_equals_an_uninterrupted_run(data_root, tm
     assert got.keys() == ref.keys()
     different = [k for k in ref if not torch.equal(ref[k], got[k])]
     assert not different, f"resumed weights differ from the uninterrupted run: {different[:5]}"
+    if extra:  # with optim.ema_decay, state_dict is the average; the training weights too
+        ref_w, got_w = ref_ckpt["current_model_state"], got_ckpt["current_model_state"]
+        assert not torch.equal(ref_w["net.det.hm.0.weight"], ref["net.det.hm.0.weight"])
+        different = [k for k in ref_w if not torch.equal(ref_w[k], got_w[k])]
+        assert not different, f"resumed training weights differ: {different[:5]}"
 
 
 @HEADS.register("oom_on_forward_test")
