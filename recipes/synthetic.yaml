@@ -1,9 +1,10 @@
 # A CPU-sized run on synthetic UAV video (written by `stcmot synth` on first use, no download):
 # both temporal heads, a small backbone, the 10 VisDrone classes (evaluated on the 5 of Task 4b,
 # as in the paper), 64-d embeddings, bf16 autocast and channels-last tensors where the CPU
-# computes bf16 natively (fp32 elsewhere), a short schedule. Trains in 14 to 23 minutes on
-# 2 CPU cores with AMX, about 65 on an AVX2-only one (docs/training.md has what it reaches;
-# the trial numbers in the comments below are from version 1 of the synthetic generator).
+# computes bf16 natively (fp32 elsewhere), a short schedule. Trains in about 14 to 23 minutes
+# on 2 CPU cores with AMX, about 50 on an AVX2-only one (docs/training.md has what it reaches;
+# the trial numbers in the comments below are from version 1 of the synthetic generator, but
+# for the batch size).
 base: visdrone
 name: synthetic
 
@@ -29,7 +30,10 @@ data:
   # would count as false positives (5 trained classes with the rest ignored: 1 FP in 3 was
   # a pedestrian reported on a 'people' object)
   input_size: [320, 512]
-  batch_size: 4
+  # 2 pairs per step, twice the steps of batch 4 for the same samples and time: val MOTA
+  # 43.1 against 40.8 %, unseen 8-scene test 45.4 against 44.2 %, 2-scene 55.6 against 51.3 %
+  # (generator version 2, docs/training.md)
+  batch_size: 2
   num_workers: 0
   max_objects: 128
   # heatmap peaks at least 3x3 cells: CenterNet's radius is 0 for objects of about 2 x 3 cells
@@ -49,7 +53,7 @@ optim:
   lr_steps: [10]
 
 trainer:
-  max_epochs: 12   # of 120 steps
+  max_epochs: 12   # of 240 steps
   accelerator: cpu
   devices: 1
   # auto: bf16 autocast where the CPU computes bf16 natively (AMX / AVX512-BF16: 1.6x faster
