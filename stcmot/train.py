@@ -116,20 +116,25 @@ def save_last_callback(path: Path):
 
 
 def ema_average(decay: float):
-    """The ``avg_fn`` of ``torch.optim.swa_utils.AveragedModel`` for a weight EMA.
+    """The ``multi_avg_fn`` of ``torch.optim.swa_utils.AveragedModel`` for a weight EMA.
 
     After ``n`` updates the average moves towards the weights by ``1 - d``, with
     ``d = min(decay, (1 + n) / (10 + n))``: it forgets the random initial weights within the
     first few dozen steps instead of about ``1 / (1 - decay)``. Integer buffers (BatchNorm's
-    step counter) take the current value.
+    step counter) take the current value. The averaged model calls it once per device and
+    dtype group, so the update count is read once per step (no per-tensor device sync).
     """
     import torch
 
-    def average(avg: torch.Tensor, current: torch.Tensor, count: torch.Tensor) -> torch.Tensor:
-        if not avg.is_floating_point():
-            return current
+    def average(avgs: list, currents: list, count: torch.Tensor) -> None:
+        if not avgs[0].is_floating_point():
+            for a, c in zip(avgs, currents, strict=True):
+                a.copy_(c)
+            return
         n = float(count)
-        return torch.lerp(avg, current, 1.0 - min(decay, (1.0 + n) / (10.0 + n)))
+        weight = 1.0 - min(decay, (1.0 + n) / (10.0 + n))
+        for a, c in zip(avgs, currents, strict=True):
+            a.lerp_(c, weight)
 
     return average
 
@@ -144,7 +149,7 @@ def ema_callback(decay: float):
     """
     from lightning.pytorch.callbacks import WeightAveraging
 
-    return WeightAveraging(avg_fn=ema_average(decay))
+    return WeightAveraging(multi_avg_fn=ema_average(decay))
 
 
 def _is_checkpoint_io(plugin) -> bool:

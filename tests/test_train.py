@@ -462,7 +462,7 @@ def test_ema_average_follows_its_recursion():
 
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.BatchNorm1d(2))
-    avg = AveragedModel(net, avg_fn=ema_average(0.5), use_buffers=True)
+    avg = AveragedModel(net, multi_avg_fn=ema_average(0.5), use_buffers=True)
     expected = None
     for n in range(6):
         with torch.no_grad():
