@@ -149,7 +149,15 @@ def ema_callback(decay: float):
     """
     from lightning.pytorch.callbacks import WeightAveraging
 
-    return WeightAveraging(multi_avg_fn=ema_average(decay))
+    class EMA(WeightAveraging):
+        def setup(self, trainer, pl_module, stage: str) -> None:
+            # Lightning sets callbacks up before the strategy moves the module to its device,
+            # so the average would stay on the CPU: keep it on the device that trains
+            if self._device is None:
+                self._device = trainer.strategy.root_device
+            super().setup(trainer, pl_module, stage)
+
+    return EMA(multi_avg_fn=ema_average(decay))
 
 
 def _is_checkpoint_io(plugin) -> bool:
@@ -301,6 +309,7 @@ def fit(
         run_dir, ckpt_path = _resume_paths(resume)
         cfg = load_recipe(run_dir / "config.yaml", overrides, plugins=TRAINING_PLUGINS)
         if overrides:
+            _check_resume_keeps_ema(run_dir / "config.yaml", cfg)
             from stcmot.config import save_recipe
 
             save_recipe(cfg, run_dir / "config.yaml")
@@ -342,6 +351,23 @@ def fit(
         else:
             os.environ[RUN_DIR_ENV] = previous
     return run_dir
+
+
+def _check_resume_keeps_ema(saved: Path, cfg) -> None:
+    """``--resume`` cannot switch ``optim.ema_decay`` on or off: with it, a checkpoint's
+    ``state_dict`` is the average and the training weights are elsewhere, so the run would
+    not continue exactly. (Another decay value is fine.)"""
+    from stcmot.config import TRAINING_PLUGINS, load_recipe
+
+    before = load_recipe(saved, plugins=TRAINING_PLUGINS).optim.ema_decay
+    after = cfg.optim.ema_decay
+    if bool(before) != bool(after):
+        raise StcmotError(
+            f"the run was trained with optim.ema_decay={before}; --resume cannot turn the "
+            f"weight average {'off' if before else 'on'} (start a new fit, with --init to "
+            f"start from its weights)",
+            field="optim.ema_decay",
+        )
 
 
 def _resolve_class_weights(cfg, counts: list[int]) -> bool:

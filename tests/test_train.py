@@ -427,6 +427,9 @@ def test_channels_last_and_centre_only_box_heads_give_the_same_loss_and_gradient
 
     # the training step evaluates wh/reg at the object centres only: the same loss and
     # gradients as the loss read from the whole maps (the validation forward)
+    from stcmot.heads._common import _plain_branch
+
+    assert _plain_branch(plain.net.det.wh) is not None  # the fast path, not the fallback
     assert "wh_at" in plain._step(batch, with_id=True, training=True)[2]
     plain.zero_grad()
     full, terms, cur_out = plain._step(batch, with_id=True, training=False)
@@ -482,9 +485,10 @@ def test_ema_average_follows_its_recursion():
     assert int(avg.module[1].num_batches_tracked) == 50
 
 
-def test_ema_fit_saves_the_average_and_the_training_weights(tmp_path):
+def test_ema_fit_saves_the_average_and_the_training_weights(tmp_path, capsys):
     assert main(_args(tmp_path, "optim.ema_decay=0.9", "trainer.limit_train_batches=3")) == 0
-    last = tmp_path / "runs" / "fit" / "synthetic" / "checkpoints" / "last.ckpt"
+    run = tmp_path / "runs" / "fit" / "synthetic"
+    last = run / "checkpoints" / "last.ckpt"
     ckpt = torch.load(last, map_location="cpu", weights_only=False)
     avg, current = ckpt["state_dict"], ckpt["current_model_state"]
     assert avg.keys() == current.keys()
@@ -492,6 +496,13 @@ def test_ema_fit_saves_the_average_and_the_training_weights(tmp_path):
     assert not torch.equal(avg[key], current[key])  # the average lags the training weights
     # the trained model is the average
     assert torch.equal(load_model(last).det.hm[0].weight, avg[key])
+    # a resume cannot turn the average off (it would train on from the averaged weights)
+    config = (run / "config.yaml").read_text()
+    capsys.readouterr()
+    code = main(["fit", "--resume", str(run), "optim.ema_decay=null", "trainer.max_epochs=2"])
+    err = capsys.readouterr().err
+    assert code == 2 and "optim.ema_decay: the run was trained with optim.ema_decay=0.9" in err
+    assert (run / "config.yaml").read_text() == config  # nothing written
 
 
 def test_ema_decay_is_checked_with_the_recipe():

@@ -109,12 +109,15 @@ def branch_at(branch: nn.Module, fm: Tensor, ind: Tensor) -> Tensor:
 
 
 def _plain_branch(branch: nn.Module) -> tuple[nn.Conv2d, nn.Conv2d] | None:
-    """The two convolutions of a :func:`head_branch`-shaped module, or None for anything else."""
-    if not (isinstance(branch, nn.Sequential) and len(branch) == 3):
+    """The two convolutions of a :func:`head_branch`-shaped module, or None for anything else
+    (a subclass, a hook or a parametrization may change what the module computes)."""
+    if not (type(branch) is nn.Sequential and len(branch) == 3):
         return None
     first, act, last = branch
+    if any(m._forward_hooks or m._forward_pre_hooks for m in (branch, first, act, last)):
+        return None
     plain = (
-        type(first) is nn.Conv2d  # a subclass may change the computation
+        type(first) is nn.Conv2d
         and type(last) is nn.Conv2d
         and type(act) is nn.ReLU
         and first.groups == 1

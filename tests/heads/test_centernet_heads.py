@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from stcmot import HEADS, StcmotError
-from stcmot.heads._common import branch_at, gather_at, head_branch
+from stcmot.heads._common import _plain_branch, branch_at, gather_at, head_branch
 from stcmot.heads.centernet import CenterNetHead, ReIDHead
 
 B, F_CH, H, W = 2, 64, 16, 24
@@ -93,12 +93,41 @@ def test_branch_at_positions_equals_the_whole_map_gathered(kernel) -> None:
         torch.testing.assert_close(g_at, g_full, rtol=0, atol=1e-12)
 
 
-def test_branch_at_runs_other_modules_on_the_whole_map() -> None:
-    # a branch of another shape (here with a BatchNorm) is computed in full, then gathered
-    torch.manual_seed(0)
-    branch = torch.nn.Sequential(
+class _Doubled(torch.nn.Sequential):
+    def forward(self, x):
+        return super().forward(x) * 2
+
+
+def _with_bn():
+    return torch.nn.Sequential(
         torch.nn.Conv2d(4, 3, 3, padding=1), torch.nn.BatchNorm2d(3), torch.nn.Conv2d(3, 2, 1)
     ).eval()
+
+
+def _hooked():
+    branch = head_branch(4, 3, 2)
+    branch[0].register_forward_hook(lambda m, args, out: out + 1.0)
+    return branch
+
+
+def _weight_normed():
+    branch = head_branch(4, 3, 2)
+    branch[0] = torch.nn.utils.parametrizations.weight_norm(branch[0])
+    return branch
+
+
+@pytest.mark.parametrize(
+    "make",
+    [_with_bn, lambda: _Doubled(*head_branch(4, 3, 2)), _hooked, _weight_normed],
+    ids=["batchnorm", "sequential-subclass", "forward-hook", "parametrized"],
+)
+def test_branch_at_runs_other_modules_on_the_whole_map(make) -> None:
+    # anything that is not exactly conv, ReLU, 1x1 conv is computed in full, then gathered
+    torch.manual_seed(0)
+    branch = make()
+    with torch.no_grad():
+        branch[0].bias.fill_(0.3)  # a bias or a hook the fast path would get wrong
+    assert _plain_branch(branch) is None
     fm = torch.randn(1, 4, 5, 6)
     ind = torch.tensor([[0, 7, 29]])
     torch.testing.assert_close(branch_at(branch, fm, ind), gather_at(branch(fm), ind))
