@@ -364,7 +364,7 @@ def _check_resume_keeps_ema(saved: Path, cfg) -> None:
     if bool(before) != bool(after):
         raise StcmotError(
             f"the run was trained with optim.ema_decay={before}; --resume cannot turn the "
-            f"weight average {'off' if before else 'on'} (start a new fit, with --init to "
+            f"weight average {'off' if before else 'on'} (start a new fit, with --ckpt to "
             f"start from its weights)",
             field="optim.ema_decay",
         )
