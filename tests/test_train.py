@@ -485,10 +485,23 @@ def test_ema_average_follows_its_recursion():
     assert int(avg.module[1].num_batches_tracked) == 50
 
 
+def _last_val_hm(run) -> float:
+    rows = list(csv.DictReader(open(run / "logs" / "version_0" / "metrics.csv")))
+    return [float(r["val/hm"]) for r in rows if r.get("val/hm")][-1]
+
+
 def test_ema_fit_saves_the_average_and_the_training_weights(tmp_path, capsys):
-    assert main(_args(tmp_path, "optim.ema_decay=0.9", "trainer.limit_train_batches=3")) == 0
+    args = _args(tmp_path, "optim.ema_decay=0.9", "trainer.limit_train_batches=3")
+    assert main(args) == 0
     run = tmp_path / "runs" / "fit" / "synthetic"
     last = run / "checkpoints" / "last.ckpt"
+    # validation during the fit ran with the average: `stcmot validate` of the checkpoint
+    # (whose state_dict is the average) on the same split logs the same heatmap loss
+    assert main(["validate", *args[1:], "--ckpt", str(last)]) == 0
+    during_fit = _last_val_hm(run)
+    assert _last_val_hm(tmp_path / "runs" / "validate" / "synthetic") == pytest.approx(
+        during_fit, rel=1e-5
+    )
     ckpt = torch.load(last, map_location="cpu", weights_only=False)
     avg, current = ckpt["state_dict"], ckpt["current_model_state"]
     assert avg.keys() == current.keys()
