@@ -449,6 +449,24 @@ def _check_semantics(tree: dict, loaded: _Loaded) -> None:
             )
 
 
+def _refuse_unknown(
+    keys: Iterable[Any],
+    accepted: list[str],
+    prefix: str,
+    what: str,
+    loaded: _Loaded,
+    suffix: str = "",
+) -> None:
+    """A :class:`RecipeError` at the first of ``keys`` not in ``accepted``: its file and line,
+    ``what``, the closest accepted names, then ``suffix``."""
+    for k in keys:
+        if k not in accepted:
+            close = difflib.get_close_matches(str(k), accepted, n=3, cutoff=0.6)
+            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            file, line = loaded.where(f"{prefix}.{k}")
+            raise RecipeError(f"{what}{hint}{suffix}", file=file, line=line, field=f"{prefix}.{k}")
+
+
 def _check_trainer(tree: dict, loaded: _Loaded) -> None:
     """Every ``trainer`` key must be a ``lightning.Trainer`` argument."""
     try:
@@ -456,17 +474,9 @@ def _check_trainer(tree: dict, loaded: _Loaded) -> None:
     except ImportError:  # pragma: no cover - lightning is a hard dependency
         return
     accepted = [k for k in inspect.signature(Trainer.__init__).parameters if k != "self"]
-    for k in tree["trainer"]:
-        if k not in accepted:
-            close = difflib.get_close_matches(k, accepted, n=3, cutoff=0.6)
-            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-            file, line = loaded.where(f"trainer.{k}")
-            raise RecipeError(
-                f"not a lightning.Trainer argument{hint}",
-                file=file,
-                line=line,
-                field=f"trainer.{k}",
-            )
+    _refuse_unknown(
+        tree["trainer"], accepted, "trainer", "not a lightning.Trainer argument", loaded
+    )
 
 
 def _check_loss(tree: dict, loaded: _Loaded) -> None:
@@ -475,17 +485,14 @@ def _check_loss(tree: dict, loaded: _Loaded) -> None:
 
     params = inspect.signature(STCMOTLoss.__init__).parameters
     accepted = [k for k in params if k not in ("self", "num_ids", "dim")]
-    for k in tree["model"].get("loss") or {}:
-        if k not in accepted:
-            close = difflib.get_close_matches(str(k), accepted, n=3, cutoff=0.6)
-            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
-            file, line = loaded.where(f"model.loss.{k}")
-            raise RecipeError(
-                f"not a loss setting{hint} (settings: {', '.join(accepted)})",
-                file=file,
-                line=line,
-                field=f"model.loss.{k}",
-            )
+    _refuse_unknown(
+        tree["model"].get("loss") or {},
+        accepted,
+        "model.loss",
+        "not a loss setting",
+        loaded,
+        suffix=f" (settings: {', '.join(accepted)})",
+    )
 
 
 def _plugin_values(tree: dict) -> Iterable[tuple[str, Any, str]]:
