@@ -2,9 +2,10 @@
 # both temporal heads, a small backbone, the 10 VisDrone classes (evaluated on the 5 of Task 4b,
 # as in the paper), 64-d embeddings, bf16 autocast and channels-last tensors where the CPU
 # computes bf16 natively (fp32 elsewhere), a short schedule. Trains in about 14 to 23 minutes
-# on 2 CPU cores with AMX (measured at batch 4), 38 to 53 on an AVX2-only one (docs/training.md has what it reaches;
-# the trial numbers in the comments below are from version 1 of the synthetic generator, but
-# for the batch size).
+# on 2 CPU cores with AMX (measured at batch 4), 38 to 53 on an AVX2-only one. docs/training.md
+# has what it reaches, and what twice the epochs reach (trainer.max_epochs=24
+# "optim.lr_steps=[20]"); the trial numbers in the comments below are from version 1 of the
+# synthetic generator, but for the batch size.
 base: visdrone
 name: synthetic
 
