@@ -190,18 +190,25 @@ class Picks(NamedTuple):
     scores: Tensor
 
 
-def pick_up(prev_hm: Tensor, prev_id: Tensor, k: int) -> Picks:
+def pick_up(prev_hm: Tensor, prev_id: Tensor, k: int, two_stage: bool = False) -> Picks:
     """Pick-up of Algorithm 1: the K highest NMS peaks of HM_{t-1} over C*H*W and their embeddings.
 
-    The authors take the top K per class and then the top K of those C*K candidates; a flat
-    top-K over C*H*W selects the same set in the same (descending) order, in one call. There is
-    no score threshold: with few objects most picks are background. A pixel that peaks in
-    several class channels is picked once per channel.
+    Without ties, a flat top-K over C*H*W and the authors' two-stage top-K (the top K per class
+    on H*W, then the top K of those C*K candidates) select the same picks in the same
+    descending order. Under exactly tied scores (a sigmoid saturated at 1.0 above a logit of
+    about 16.6 in float32, flat regions, NMS zeros, low precision) both select a set with the
+    same scores, but order the tied picks differently; the official correlation re-views the
+    picks without a transpose, so its output depends on that order. ``two_stage=True`` makes
+    the authors' two calls in their order and reproduces their order under ties as well (TDRM's
+    ``official`` variant); the default is the single flat call. There is no score threshold:
+    with few objects most picks are background. A pixel that peaks in several class channels
+    is picked once per channel.
 
     Args:
         prev_hm: (B, C, H, W) heatmap logits of frame t-1.
         prev_id: (B, D, H, W) ReID map of frame t-1.
         k: number of picks K; needs K <= C*H*W.
+        two_stage: the authors' per-class then global top-K (their order under ties).
 
     Returns:
         :class:`Picks`. Nothing is detached here (TDRM detaches its inputs first).
@@ -215,9 +222,16 @@ def pick_up(prev_hm: Tensor, prev_id: Tensor, k: int) -> Picks:
     if k > c * h * w:
         raise StcmotError(f"cannot pick top_k={k} peaks from a {c}x{h}x{w} heatmap")
     heat = peak_nms(prev_hm.sigmoid())  # (B, C, H, W)
-    scores, flat = heat.reshape(b, c * h * w).topk(k, dim=1)  # (B, K), (B, K) over C*H*W
-    index = flat % (h * w)  # (B, K) spatial index
-    classes = flat // (h * w)  # (B, K)
+    if two_stage:
+        # the authors' calls: top K per class over H*W (at most H*W), then top K of the C*K
+        class_scores, class_index = heat.reshape(b, c, h * w).topk(min(k, h * w), dim=2)
+        scores, best = class_scores.reshape(b, -1).topk(k, dim=1)  # (B, K) into the candidates
+        index = class_index.reshape(b, -1).gather(1, best)  # (B, K) spatial index
+        classes = best // class_scores.shape[2]  # (B, K) the candidate's class row
+    else:
+        scores, flat = heat.reshape(b, c * h * w).topk(k, dim=1)  # (B, K), (B, K) over C*H*W
+        index = flat % (h * w)  # (B, K) spatial index
+        classes = flat // (h * w)  # (B, K)
     d = prev_id.shape[1]
     columns = prev_id.reshape(b, d, h * w)  # (B, D, H*W)
     embeddings = columns.gather(2, index.unsqueeze(1).expand(b, d, k))  # (B, D, K)

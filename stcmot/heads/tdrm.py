@@ -160,7 +160,8 @@ class TDRM(nn.Module):
 
         ``prev_hm`` and ``prev_id`` are detached first (official). Returns M: (B, K, H, W).
         """
-        picks = pick_up(prev_hm.detach(), prev_id.detach(), self.top_k)  # embeddings (B, D, K)
+        official = self.variant == "official"  # the authors' two top-K calls (their tie order)
+        picks = pick_up(prev_hm.detach(), prev_id.detach(), self.top_k, two_stage=official)
         return correlate(picks.embeddings, cur_id, transpose=self.variant == "paper")
 
     def forward(self, prev_hm: Tensor, prev_id: Tensor, cur_id: Tensor, cur_fm: Tensor) -> Tensor:

@@ -251,3 +251,40 @@ def test_bad_inputs() -> None:
         TDRM(num_classes=2)(
             prev_hm[:, :, :4, :4], prev_id[:, :, :4, :4], cur_id[:, :, :4, :4], cur_fm[:, :, :4, :4]
         )
+
+
+def _tied_inputs() -> tuple[torch.Tensor, ...]:
+    """Saturated logits: half of the 3 * 8 * 12 peaks at a logit of 20 (sigmoid exactly 1.0 in
+    float32), the rest distinct, so the top 128 holds many exact ties."""
+    prev_hm, prev_id, cur_id, cur_fm = _inputs(c=3, seed=4)
+    g = torch.Generator().manual_seed(5)
+    saturated = torch.rand(B, 3, H // 2, W // 2, generator=g) < 0.5
+    peaks = prev_hm[:, :, ::2, ::2]
+    prev_hm[:, :, ::2, ::2] = torch.where(saturated, torch.full_like(peaks, 20.0), peaks)
+    assert int((prev_hm.sigmoid() == 1.0).sum()) > 2 * 128  # more tied peaks than picks
+    return prev_hm, prev_id, cur_id, cur_fm
+
+
+def test_two_stage_pick_up_keeps_the_authors_order_under_ties() -> None:
+    prev_hm, prev_id, _, _ = _tied_inputs()
+    reference = reference_pick_up(prev_hm, prev_id, 128)
+    picks = pick_up(prev_hm, prev_id, 128, two_stage=True)
+    torch.testing.assert_close(picks.embeddings, reference, rtol=0, atol=0)
+    heat = prev_hm.sigmoid()
+    for n in range(B):
+        ys, xs = picks.index[n] // W, picks.index[n] % W
+        torch.testing.assert_close(heat[n, picks.classes[n], ys, xs], picks.scores[n])
+    # the premise: one flat top-K orders (here: even selects) the tied peaks differently
+    flat = pick_up(prev_hm, prev_id, 128)
+    torch.testing.assert_close(flat.scores, picks.scores, rtol=0, atol=0)
+    assert not torch.equal(flat.embeddings, reference)
+
+
+def test_official_tdrm_equals_the_authors_under_ties() -> None:
+    prev_hm, prev_id, cur_id, cur_fm = _tied_inputs()
+    torch.manual_seed(0)
+    tdrm = TDRM(num_classes=3)
+    with torch.no_grad():
+        out = tdrm(prev_hm, prev_id, cur_id, cur_fm)
+        ref = reference_official_tdrm(tdrm, prev_hm, prev_id, cur_id, cur_fm)
+    torch.testing.assert_close(out, ref, **TOL)
