@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import csv
 import os
 import platform
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 
 
 def parse_size(text: str) -> tuple[int, int]:
@@ -106,3 +108,15 @@ def _cell(v: object) -> str:
 
 def verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("MET" if ok else "NOT MET")
+
+
+def last_validation(run: Path) -> dict[str, float]:
+    """The last ``val/*`` row a fit run logged (its CSV logs, every version), as floats."""
+    rows = []
+    for path in sorted(Path(run).glob("logs/version_*/metrics.csv")):
+        with open(path, newline="") as fh:
+            rows += [r for r in csv.DictReader(fh) if r.get("val/f1")]
+    if not rows:
+        return {}
+    last = rows[-1]
+    return {k: float(v) for k, v in last.items() if k.startswith("val/") and v not in ("", None)}

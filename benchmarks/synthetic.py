@@ -28,7 +28,6 @@ about 15 minutes; at least 50 % MOTA and IDF1).
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import shlex
 import signal
@@ -39,7 +38,7 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _common import conditions  # noqa: E402
+from _common import conditions, last_validation  # noqa: E402
 
 
 def _run(cmd: list[str]) -> None:
@@ -49,17 +48,6 @@ def _run(cmd: list[str]) -> None:
 
 def _stcmot(*args: str) -> list[str]:
     return [sys.executable, "-m", "stcmot.cli", *args]
-
-
-def _last_validation(run: Path) -> dict[str, float]:
-    rows = []
-    for path in sorted(run.glob("logs/version_*/metrics.csv")):
-        with open(path, newline="") as fh:
-            rows += [r for r in csv.DictReader(fh) if r.get("val/f1")]
-    if not rows:
-        return {}
-    last = rows[-1]
-    return {k: float(v) for k, v in last.items() if k.startswith("val/") and v not in ("", None)}
 
 
 def _test_set(text: str) -> tuple[int, int, int]:
@@ -176,7 +164,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory(prefix="stcmot-synth-test-") as tmp:
         scores = [_test(Path(tmp), ckpt, synth, t, args.track) for t in tests]
 
-    val = _last_validation(run)
+    val = last_validation(run)
 
     def pct(*values) -> str:
         return " / ".join("-" if v is None else f"{v:.1f}" for v in values) + " %"
