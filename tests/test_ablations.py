@@ -80,3 +80,29 @@ def test_two_process_ddp_on_cpu(data, tmp_path):
     assert ckpt["global_step"] == 1
     assert "ddp" in str(ckpt["hyper_parameters"]["recipe"]["trainer"]["strategy"])
     assert sys.executable
+
+
+SYNTHETIC_TABLE_II = {
+    "synthetic-fairmot": (False, False),
+    "synthetic-tebm": (True, False),
+    "synthetic-tdrm": (False, True),
+    "synthetic": (True, True),
+}
+
+
+@pytest.mark.parametrize("recipe", list(SYNTHETIC_TABLE_II))
+def test_synthetic_arms_differ_only_in_the_temporal_heads(recipe):
+    """benchmarks/ablation.py's four arms: the same recipe but for model.heads.tebm/tdrm."""
+    from omegaconf import OmegaConf
+
+    from stcmot import build_model
+
+    arm = OmegaConf.to_container(load_recipe(recipe), resolve=True)
+    full = OmegaConf.to_container(load_recipe("synthetic"), resolve=True)
+    for cfg in (arm, full):
+        cfg.pop("name")
+        cfg["model"]["heads"].pop("tebm")
+        cfg["model"]["heads"].pop("tdrm")
+    assert arm == full
+    net = build_model(load_recipe(recipe, ["model.backbone={name: tiny}", "model.head_conv=16"]))
+    assert (net.tebm is not None, net.tdrm is not None) == SYNTHETIC_TABLE_II[recipe]

@@ -65,7 +65,7 @@ def rows(out: str, title: str) -> list[list[str]]:
 
 
 @pytest.mark.parametrize(
-    "script", ["model.py", "data.py", "eval.py", "trackers.py", "train_step.py"]
+    "script", ["model.py", "data.py", "eval.py", "trackers.py", "train_step.py", "ablation.py"]
 )
 def test_help(script):
     assert "usage:" in run(script, "--help", timeout=60)
@@ -301,3 +301,61 @@ def test_train_step_refuses_data_settings_per_variant():
     )
     assert proc.returncode != 0
     assert "--variant 'data.batch_size=2': data settings go in --override" in proc.stderr
+
+
+def test_ablation_statistics():
+    """Mean ± sample sd, and the paired difference's Student-t 95 % interval (by hand here)."""
+    sys.path.insert(0, str(BENCH))
+    import ablation
+
+    assert ablation.mean_sd([10.0, 12.0, 11.0]) == "11.0 ± 1.0"
+    assert ablation.mean_sd([7.0]) == "7.0"
+    # differences 1, 2, 1 (seed 4 has no baseline: not paired): mean 4/3, sd 1/sqrt(3),
+    # t(0.975, 2) = 4.3027 -> half width 4.3027 / 3 = 1.434
+    base = {1: 10.0, 2: 12.0, 3: 11.0}
+    other = {1: 11.0, 2: 14.0, 3: 12.0, 4: 50.0}
+    assert ablation.paired(base, other) == "+1.3 [-0.1, +2.8]"
+    assert ablation.paired({1: 10.0}, {1: 9.0, 2: 1.0}) == "-1.0 (n=1)"
+
+
+def test_ablation_tiny(tmp_path):
+    """Two arms x two seeds at the tiny schedule: trains, tracks, scores, writes one JSON per
+    run, prints mean ± sd and paired intervals; a second call skips what is scored, and a run
+    whose score and fit marker are gone is resumed from its last.ckpt (fit --resume)."""
+    runs, scores = tmp_path / "runs", tmp_path / "scores"
+    args = ["--schedule", "tiny", "--arms", "fairmot,tebm", "--seeds", "1,2"]
+    args += ["--runs", str(runs), "--results", str(scores)]
+    out = run("ablation.py", *args, timeout=600)
+    written = sorted(p.name for p in (scores / "tiny").glob("*.json"))
+    assert written == [f"{a}-seed{s}.json" for a in ("fairmot", "tebm") for s in (1, 2)]
+    import json
+
+    doc = json.loads((scores / "tiny" / "tebm-seed2.json").read_text())
+    assert doc["arm"] == "tebm" and doc["seed"] == 2 and doc["precision"] == "32-true"
+    assert set(doc["tests"]) == {"8-scene", "night"} and len(doc["commit"]) == 40
+    assert doc["tests"]["8-scene"]["overall"]["GT"] > 0
+    title = "## 8-scene (seed 78, 2 x 3 frames): mean ± sd"
+    assert columns(out, title) == ["arm", "seeds", "MOTA", "IDF1", "HOTA", "IDSW"]
+    assert [r[:2] for r in rows(out, title)] == [["fairmot", "2"], ["tebm", "2"]]
+    paired = rows(out, "## 8-scene: paired difference to fairmot")
+    assert [r[0] for r in paired] == ["tebm"] and all("[" in c for c in paired[0][1:])
+    # the seed of each run reached the training: the two fairmot seeds' weights differ
+    import torch
+
+    w = [
+        torch.load(
+            runs / "fit" / f"tiny-fairmot-seed{s}" / "checkpoints" / "last.ckpt",
+            map_location="cpu",
+            weights_only=False,
+        )["state_dict"]
+        for s in (1, 2)
+    ]
+    assert any(not torch.equal(w[0][k], w[1][k]) for k in w[0] if w[0][k].is_floating_point())
+
+    again = run("ablation.py", *args, timeout=300)
+    assert again.count("skipped") == 4 and "stcmot.cli fit" not in again
+    (scores / "tiny" / "fairmot-seed2.json").unlink()
+    (runs / "fit" / "tiny-fairmot-seed2" / "fit-done.json").unlink()
+    resumed = run("ablation.py", *args, timeout=300)
+    assert "fit --resume" in resumed and resumed.count("skipped") == 3
+    assert json.loads((scores / "tiny" / "fairmot-seed2.json").read_text())["resumed"] is True
