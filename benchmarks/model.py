@@ -331,7 +331,7 @@ def frame_parts(net, x) -> dict:
     """Callables for the parts of one streaming frame, each on its real (precomputed) inputs."""
     import torch
 
-    from stcmot.heads._common import correlate, pick_up
+    from stcmot.ops import correlate, pick_up
 
     fm = net.backbone(x)
     prev = {k: v.clone() for k, v in net.previous_outputs(fm).items()}  # frame t-1's state

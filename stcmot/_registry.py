@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import difflib
 import fnmatch
 import functools
 import importlib
@@ -12,9 +11,9 @@ from collections.abc import Callable, Mapping
 from importlib import metadata
 from typing import Any
 
-from stcmot.errors import RegistryError
+from stcmot.errors import RegistryError, did_you_mean
 
-__all__ = ["Registry", "ENTRY_POINT_PREFIX", "all_registries"]
+__all__ = ["Registry", "ENTRY_POINT_PREFIX", "registries"]
 
 ENTRY_POINT_PREFIX = "stcmot."
 _REGISTRIES: dict[str, Registry] = {}
@@ -24,14 +23,9 @@ def _snake(name: str) -> str:
     return re.sub(r"(?<=[a-z0-9])(?=[A-Z])", "_", name).lower()
 
 
-def all_registries() -> dict[str, Registry]:
-    """Every registry by kind (``backbones``, ``heads``, ...), importing their owners first."""
-    import stcmot.backbones  # noqa: F401  (each package creates and fills its registry)
-    import stcmot.data  # noqa: F401
-    import stcmot.heads  # noqa: F401
-    import stcmot.necks  # noqa: F401
-    import stcmot.trackers  # noqa: F401
-
+def registries() -> dict[str, Registry]:
+    """The registries created so far, by kind (``stcmot.plugins.all_registries`` imports every
+    plugin package first; this module imports none, so the packages can import it)."""
     return dict(sorted(_REGISTRIES.items()))
 
 
@@ -130,8 +124,7 @@ class Registry:
             raise RegistryError(
                 f"{self.kind} plugin {name!r} failed to load: {self._plugin_errors[name]}"
             )
-        close = difflib.get_close_matches(name, list(self._entries), n=3, cutoff=0.5)
-        hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+        hint = did_you_mean(name, list(self._entries), cutoff=0.5)
         known = ", ".join(sorted(self._entries)) or "none"
         raise RegistryError(f"unknown {self.singular} {name!r}{hint} (registered: {known})")
 
@@ -180,8 +173,7 @@ class Registry:
         accepted = [k for k, p in params.items() if p.kind is not inspect.Parameter.VAR_POSITIONAL]
         for key in kwargs:
             if key not in accepted:
-                close = difflib.get_close_matches(key, accepted, n=3, cutoff=0.5)
-                hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+                hint = did_you_mean(key, accepted, cutoff=0.5)
                 raise RegistryError(
                     f"{self.singular} {name!r} has no parameter {key!r}{hint} "
                     f"(parameters: {', '.join(accepted) or 'none'})",

@@ -273,8 +273,8 @@ def cmd_synth(args) -> int:
 
 
 def cmd_list(args) -> int:
-    from stcmot._registry import all_registries
     from stcmot.config import bundled_recipe_dir, list_recipes
+    from stcmot.plugins import all_registries
 
     regs = all_registries()
     if args.kind is None:

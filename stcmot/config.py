@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import inspect
 import os
 import re
@@ -24,7 +23,7 @@ from typing import Any, Literal, Union
 
 from stcmot import _schema
 from stcmot._io import atomic_write
-from stcmot.errors import RecipeError, RegistryError
+from stcmot.errors import RecipeError, RegistryError, did_you_mean
 
 __all__ = [
     "load_recipe",
@@ -81,8 +80,7 @@ def find_recipe(spec: str | os.PathLike, relative_to: Path | None = None) -> Pat
         if bundled.is_file() and bundled.suffix == ".yaml" and (Path(text).parent == Path(".")):
             return bundled
     names = list_recipes()
-    close = difflib.get_close_matches(Path(stem).stem, names, n=3, cutoff=0.5)
-    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    hint = did_you_mean(Path(stem).stem, names, cutoff=0.5, quote=False)
     raise RecipeError(
         f"recipe {text!r} not found: no such file, and no bundled recipe of that name{hint} "
         f"(bundled: {', '.join(names) or 'none'})"
@@ -361,8 +359,7 @@ def _validate(value: Any, tp: Any, key: str, loaded: _Loaded) -> None:
         hints = _hints(tp)
         for k in value:
             if k not in hints:
-                close = difflib.get_close_matches(str(k), list(hints), n=3, cutoff=0.6)
-                hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+                hint = did_you_mean(str(k), list(hints), cutoff=0.6)
                 fail(
                     f"unknown key{hint} (valid keys: {', '.join(hints)})", f"{key}.{k}".lstrip(".")
                 )
@@ -461,8 +458,7 @@ def _refuse_unknown(
     ``what``, the closest accepted names, then ``suffix``."""
     for k in keys:
         if k not in accepted:
-            close = difflib.get_close_matches(str(k), accepted, n=3, cutoff=0.6)
-            hint = f"; did you mean {', '.join(repr(c) for c in close)}?" if close else ""
+            hint = did_you_mean(str(k), accepted, cutoff=0.6)
             file, line = loaded.where(f"{prefix}.{k}")
             raise RecipeError(f"{what}{hint}{suffix}", file=file, line=line, field=f"{prefix}.{k}")
 
@@ -513,7 +509,7 @@ def check_plugins(
     tree: dict, kinds: Iterable[str] | None = None, loaded: _Loaded | None = None
 ) -> None:
     """Check every plugin spec in the recipe against its registry (names and kwargs)."""
-    from stcmot._registry import all_registries
+    from stcmot.plugins import all_registries
 
     regs = all_registries()
     wanted = set(regs) if kinds is None else set(kinds)

@@ -61,3 +61,23 @@ class RegistryError(StcmotError, KeyError):
 
     def __str__(self) -> str:  # KeyError would otherwise repr() the message
         return self.one_line()
+
+
+def did_you_mean(word: str, choices, *, cutoff: float = 0.6, quote: bool = True) -> str:
+    """``"; did you mean 'a', 'b'?"`` for the choices closest to ``word``, or ``""``.
+
+    At most three, and only those about as close as the closest (within 0.1 of its
+    similarity ratio), so that one clear match is offered alone: ``synthtic`` suggests
+    ``synthetic``, not also ``synthetic-tebm``.
+    """
+    import difflib
+
+    choices = [str(c) for c in choices]
+    scored = []
+    for c in difflib.get_close_matches(str(word), choices, n=3, cutoff=cutoff):
+        scored.append((difflib.SequenceMatcher(None, str(word), c).ratio(), c))
+    if not scored:
+        return ""
+    best = scored[0][0]
+    close = [c for r, c in scored if r >= best - 0.1]
+    return "; did you mean " + ", ".join(repr(c) if quote else c for c in close) + "?"

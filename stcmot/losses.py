@@ -15,7 +15,7 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from stcmot.errors import StcmotError
-from stcmot.heads._common import gather_at
+from stcmot.ops import gather_at
 
 
 def focal_loss(

@@ -331,12 +331,10 @@ def fit(
         recipe = _container(cfg)
     module = STCMOTModule(recipe, dm.num_ids, net=net)
     if init:
-        from stcmot.models.api import read_training_checkpoint
+        from stcmot.checkpoints import network_state, read_training_checkpoint
 
         state = read_training_checkpoint(init)["state_dict"]
-        module.net.load_state_dict(
-            {k[4:]: v for k, v in state.items() if k.startswith("net.")}, strict=False
-        )
+        module.net.load_state_dict(network_state(state), strict=False)
     if run_dir is None:
         run_dir = start_run(cfg, "fit", name)
     trainer = make_trainer(cfg, run_dir, fitting=True)
@@ -393,9 +391,9 @@ def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:
     """``validate`` or ``test`` a checkpoint on the recipe's val / test split."""
     import lightning as L
 
+    from stcmot.checkpoints import read_training_checkpoint
     from stcmot.data.datamodule import PairDataModule
     from stcmot.lit import STCMOTModule
-    from stcmot.models.api import read_training_checkpoint
     from stcmot.runs import start_run
 
     read_training_checkpoint(ckpt)  # a clear error for a bad file

@@ -9,7 +9,7 @@ import textwrap
 import pytest
 
 from stcmot import Registry, RegistryError
-from stcmot._registry import all_registries
+from stcmot.plugins import all_registries
 
 
 @pytest.fixture

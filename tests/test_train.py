@@ -427,7 +427,7 @@ def test_channels_last_and_centre_only_box_heads_give_the_same_loss_and_gradient
 
     # the training step evaluates wh/reg at the object centres only: the same loss and
     # gradients as the loss read from the whole maps (the validation forward)
-    from stcmot.heads._common import _plain_branch
+    from stcmot.ops import _plain_branch
 
     assert _plain_branch(plain.net.det.wh) is not None  # the fast path, not the fallback
     assert "wh_at" in plain._step(batch, with_id=True, training=True)[2]

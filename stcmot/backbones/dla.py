@@ -18,7 +18,7 @@ from torch import nn
 from torchvision.ops import deform_conv2d
 
 from stcmot.backbones import BACKBONES
-from stcmot.backbones._weights import LoadReport, load_weights_file
+from stcmot.checkpoints import LoadReport, load_weights_file
 from stcmot.errors import StcmotError
 
 __all__ = [

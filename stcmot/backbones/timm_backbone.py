@@ -17,8 +17,8 @@ import torch
 from torch import nn
 
 from stcmot.backbones import BACKBONES
-from stcmot.backbones._weights import LoadReport, load_weights_file
 from stcmot.backbones.dla import check_input_size
+from stcmot.checkpoints import LoadReport, load_weights_file
 from stcmot.errors import StcmotError
 from stcmot.necks import NECKS
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from torch import Tensor, nn
 
 from stcmot.heads import HEADS
-from stcmot.heads._common import HM_BIAS, head_branch
+from stcmot.heads.blocks import HM_BIAS, head_branch
 
 __all__ = ["CenterNetHead", "ReIDHead"]
 

@@ -8,7 +8,8 @@ from torch import Tensor, nn
 
 from stcmot.errors import StcmotError
 from stcmot.heads import HEADS
-from stcmot.heads._common import HM_BIAS, check_variant, correlate, pick_up
+from stcmot.heads.blocks import HM_BIAS, check_variant
+from stcmot.ops import correlate, pick_up
 
 __all__ = ["TDRM", "MaxCSAM"]
 

@@ -10,7 +10,8 @@ from torch.nn import functional as F
 
 from stcmot.errors import StcmotError
 from stcmot.heads import HEADS
-from stcmot.heads._common import LayerNorm2d, check_variant, max_pool3x3
+from stcmot.heads.blocks import LayerNorm2d, check_variant
+from stcmot.ops import max_pool3x3
 
 __all__ = ["TEBM"]
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import os
-from pathlib import Path
 from typing import Any
 
 from stcmot.errors import StcmotError
@@ -24,37 +23,6 @@ def build_model(recipe: Any, overrides=()):
     return build_network(data["model"], data["data"]["input_size"])
 
 
-def read_training_checkpoint(path: str | os.PathLike) -> dict:
-    """A checkpoint written by ``stcmot fit`` (its recipe, identities and weights).
-
-    Raises:
-        StcmotError: not a file, not a checkpoint, or not one of stcmot's.
-    """
-    import torch
-
-    path = Path(path)
-    if not path.is_file():
-        raise StcmotError("checkpoint not found", file=path)
-    if path.stat().st_size == 0:
-        raise StcmotError("cannot read checkpoint: the file is empty (0 bytes)", file=path)
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # truncated, corrupt or not a torch file
-        raise StcmotError(
-            f"cannot read checkpoint: truncated, corrupt or not a torch file "
-            f"({type(exc).__name__}: {_first_sentence(exc)})",
-            file=path,
-        ) from None
-    hp = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
-    if not isinstance(hp, dict) or "recipe" not in hp or "state_dict" not in ckpt:
-        raise StcmotError(
-            "not an stcmot training checkpoint (no recipe inside); for the authors' weights "
-            "use model.weights or --ckpt with stcmot fit",
-            file=path,
-        )
-    return ckpt
-
-
 def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool = True):
     """Rebuild a trained network from a ``stcmot fit`` checkpoint, through the registries.
 
@@ -63,13 +31,13 @@ def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool
         device: where to put it.
         eval: switch to eval mode (inference).
     """
-    from stcmot.backbones._weights import load_state_dict_report
+    from stcmot.checkpoints import load_state_dict_report, network_state, read_training_checkpoint
     from stcmot.models.network import build_network
 
     ckpt = read_training_checkpoint(checkpoint)
     recipe = ckpt["hyper_parameters"]["recipe"]
     net = build_network(recipe["model"], recipe["data"]["input_size"])
-    state = {k[len("net.") :]: v for k, v in ckpt["state_dict"].items() if k.startswith("net.")}
+    state = network_state(ckpt["state_dict"])
     # never raises: a shape mismatch is reported with the other mismatches, not as a traceback
     report = load_state_dict_report(net, state)
     if not report.ok:
@@ -81,12 +49,3 @@ def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool
     net.recipe = recipe
     net.to(device)
     return net.eval() if eval else net
-
-
-def _first_sentence(exc: BaseException, limit: int = 160) -> str:
-    """The exception text on one line, cut after its first sentence when long (torch's read
-    errors go on with advice)."""
-    text = " ".join(str(exc).split())
-    if len(text) > limit and ". " in text:
-        text = text[: text.index(". ") + 1]
-    return text

@@ -8,7 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from stcmot.heads._common import peak_nms
+from stcmot.ops import peak_nms
 
 
 @dataclass

@@ -15,8 +15,8 @@ from torch import Tensor, nn
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
-from stcmot.heads._common import branch_at
 from stcmot.models.decode import decode
+from stcmot.ops import branch_at
 
 
 class STCMOTNet(nn.Module):
@@ -266,7 +266,7 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
     )
     net.configure_decode(dict(model.get("decode") or {}))
     if model.get("weights"):
-        from stcmot.models.checkpoints import load_network_weights
+        from stcmot.checkpoints import load_network_weights
 
         net.load_report = load_network_weights(net, model["weights"])
     return net

@@ -6,8 +6,9 @@ import pytest
 import torch
 
 from stcmot import HEADS, StcmotError
-from stcmot.heads._common import _plain_branch, branch_at, gather_at, head_branch
+from stcmot.heads.blocks import head_branch
 from stcmot.heads.centernet import CenterNetHead, ReIDHead
+from stcmot.ops import _plain_branch, branch_at, gather_at
 
 B, F_CH, H, W = 2, 64, 16, 24
 

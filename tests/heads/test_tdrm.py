@@ -9,8 +9,8 @@ import torch
 from torch.nn import functional as F
 
 from stcmot import HEADS, StcmotError
-from stcmot.heads._common import correlate, pick_up
 from stcmot.heads.tdrm import TDRM
+from stcmot.ops import correlate, pick_up
 
 B, D, F_CH, H, W = 2, 128, 64, 16, 24
 TOL = {"rtol": 1e-5, "atol": 1e-5}

@@ -208,7 +208,7 @@ def test_bad_variant_and_shapes() -> None:
 def test_max_pool3x3_equals_the_pooling_layer_with_gradients():
     import torch.nn.functional as F
 
-    from stcmot.heads._common import max_pool3x3
+    from stcmot.ops import max_pool3x3
 
     x = torch.randn(2, 5, 7, 9, requires_grad=True)
     y = x.detach().clone().requires_grad_(True)

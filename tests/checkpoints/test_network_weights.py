@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import torch
 
+from stcmot.checkpoints import OFFICIAL_PREFIXES, load_network_weights
 from stcmot.models import build_model
-from stcmot.models.checkpoints import OFFICIAL_PREFIXES, load_network_weights
 
 SMALL = [
     "model.backbone={name: dla34, dcn: true}",

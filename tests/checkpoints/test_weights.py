@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from stcmot.backbones import BACKBONES
-from stcmot.backbones._weights import load_state_dict_report, read_checkpoint
+from stcmot.checkpoints import load_state_dict_report, read_checkpoint
 from stcmot.errors import StcmotError
 
 
@@ -140,7 +140,7 @@ def test_read_checkpoint_errors_name_the_file(tmp_path):
 def test_read_checkpoint_model_key_and_pickled_objects(tmp_path, caplog):
     path = tmp_path / "with_args.pth"
     torch.save({"model": {"w": torch.ones(2)}, "args": argparse.Namespace(lr=1e-4)}, path)
-    with caplog.at_level(logging.WARNING, logger="stcmot.backbones"):
+    with caplog.at_level(logging.WARNING, logger="stcmot.checkpoints"):
         state = read_checkpoint(path)
     assert list(state) == ["w"]
     assert "weights_only=False" in caplog.text

@@ -1,7 +1,18 @@
-"""Local checkpoint files for backbones: read them, load what matches, report the rest.
+"""Checkpoint files, all in one place: read them, load what matches, report the rest.
+
+* any weights file (:func:`read_checkpoint`: a state dict, a ``{"state_dict": ...}`` or
+  ``{"model": ...}`` wrapper, a torch or Lightning file) and its loading into a module with a
+  key report (:func:`load_state_dict_report`, :class:`LoadReport`); backbone weights
+  (:func:`load_weights_file`, ``model.backbone.weights``);
+* whole-network weights (:func:`load_network_weights`): stcmot's own checkpoints or the
+  authors' STCMOT / FairMOT / CenterNet files, by their state-dict names
+  (:data:`OFFICIAL_PREFIXES`);
+* ``stcmot fit`` training checkpoints (:func:`read_training_checkpoint`: the recipe,
+  identities and weights inside) and the network's part of their state dict
+  (:func:`network_state`, the ``net.`` prefix stripped).
 
 Nothing here touches the network: stcmot never downloads weights. A checkpoint is a file the
-user names (``model.backbone.weights: /path/to/file``).
+user names.
 """
 
 from __future__ import annotations
@@ -18,9 +29,18 @@ from torch import nn
 
 from stcmot.errors import StcmotError
 
-__all__ = ["LoadReport", "load_state_dict_report", "read_checkpoint", "load_weights_file"]
+__all__ = [
+    "LoadReport",
+    "load_state_dict_report",
+    "read_checkpoint",
+    "load_weights_file",
+    "OFFICIAL_PREFIXES",
+    "load_network_weights",
+    "read_training_checkpoint",
+    "network_state",
+]
 
-log = logging.getLogger("stcmot.backbones")
+log = logging.getLogger("stcmot.checkpoints")
 
 
 @dataclass(frozen=True)
@@ -252,3 +272,100 @@ def load_weights_file(
     level = logging.WARNING if (report.missing or report.mismatched_shape) else logging.INFO
     log.log(level, "loaded %s into %s: %s", path, type(module).__name__, report.summary())
     return report
+
+
+# Authors' top-level names -> the names in STCMOTNet.
+OFFICIAL_PREFIXES = {
+    "base.": "backbone.base.",
+    "dla_up.": "backbone.dla_up.",
+    "ida_up.": "backbone.ida_up.",
+    "hm.": "det.hm.",
+    "wh.": "det.wh.",
+    "reg.": "det.reg.",
+    "id.": "reid.id.",
+    "reid_cnn.": "tebm.",
+    "hm_cnn.": "tdrm.",
+}
+# Keys the authors' files carry that no stcmot module has, dropped on purpose.
+OFFICIAL_DROPPED = ("base.fc.",)
+
+
+def load_network_weights(net: nn.Module, path: str | os.PathLike) -> LoadReport:
+    """Load a checkpoint into an :class:`~stcmot.models.network.STCMOTNet`; never raises on mismatch.
+
+    The layout is detected from the keys: a ``stcmot fit`` checkpoint (``net.*``), a plain
+    stcmot network state dict (``backbone.*``), or an authors' file (``base.*``, ``hm.*``,
+    ``reid_cnn.*``, ...). Loading ``ctdet_coco_dla_2x.pth`` fills the backbone, ``wh``, ``reg``
+    and the first ``hm`` conv; the 80-class ``hm`` output conv is reported as a shape mismatch,
+    and the ReID and temporal heads as missing (they start from their initialisation).
+
+    Returns:
+        The :class:`LoadReport` (matched / missing / unexpected / shape mismatches), also logged.
+
+    Raises:
+        StcmotError: the file is missing or not a checkpoint.
+    """
+    state = read_checkpoint(path)
+    prefix_map: Mapping[str, str] | None
+    if any(k.startswith(NET_PREFIX) for k in state):
+        prefix_map = None
+        state = network_state(state)
+    elif any(k.startswith("backbone.") for k in state):
+        prefix_map = None
+    else:
+        prefix_map = OFFICIAL_PREFIXES
+        state = {k: v for k, v in state.items() if not k.startswith(OFFICIAL_DROPPED)}
+    report = load_state_dict_report(net, state, prefix_map=prefix_map)
+    log.info("loaded %s: %s", path, report.summary())
+    return report
+
+
+# The LightningModule holds the network as ``net``: its state-dict keys start with this.
+NET_PREFIX = "net."
+
+
+def network_state(state_dict: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The network's weights in a training checkpoint's state dict, ``net.`` stripped (the
+    module's other entries, such as an EMA copy, are left out)."""
+    n = len(NET_PREFIX)
+    return {k[n:]: v for k, v in state_dict.items() if k.startswith(NET_PREFIX)}
+
+
+def read_training_checkpoint(path: str | os.PathLike) -> dict:
+    """A checkpoint written by ``stcmot fit`` (its recipe, identities and weights).
+
+    Raises:
+        StcmotError: not a file, not a checkpoint, or not one of stcmot's.
+    """
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise StcmotError("checkpoint not found", file=path)
+    if path.stat().st_size == 0:
+        raise StcmotError("cannot read checkpoint: the file is empty (0 bytes)", file=path)
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # truncated, corrupt or not a torch file
+        raise StcmotError(
+            f"cannot read checkpoint: truncated, corrupt or not a torch file "
+            f"({type(exc).__name__}: {_first_sentence(exc)})",
+            file=path,
+        ) from None
+    hp = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
+    if not isinstance(hp, dict) or "recipe" not in hp or "state_dict" not in ckpt:
+        raise StcmotError(
+            "not an stcmot training checkpoint (no recipe inside); for the authors' weights "
+            "use model.weights or --ckpt with stcmot fit",
+            file=path,
+        )
+    return ckpt
+
+
+def _first_sentence(exc: BaseException, limit: int = 160) -> str:
+    """The exception text on one line, cut after its first sentence when long (torch's read
+    errors go on with advice)."""
+    text = " ".join(str(exc).split())
+    if len(text) > limit and ". " in text:
+        text = text[: text.index(". ") + 1]
+    return text
