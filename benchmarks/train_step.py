@@ -94,7 +94,7 @@ def main(argv=None) -> int:
         recipe = OmegaConf.to_container(load_recipe(args.recipe, [*base, *overrides]), resolve=True)
         precision = resolve_precision(recipe["trainer"])
         torch.manual_seed(0)
-        module = STCMOTModule(recipe, dm.num_ids)
+        module = STCMOTModule.from_recipe(recipe, dm.num_ids)
         module.setup("fit")
         module.train()
         opt = torch.optim.Adam(module.parameters(), lr=1e-4)

@@ -21,11 +21,16 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal, Union
 
-from stcmot import _schema
 from stcmot._io import atomic_write
-from stcmot.errors import RecipeError, RegistryError, did_you_mean
+from stcmot.errors import RecipeError, RegistryError, StcmotError, did_you_mean
 
 __all__ = [
+    "MISSING",
+    "Plugin",
+    "KwargsOf",
+    "removed",
+    "instantiate",
+    "plugin_paths",
     "load_recipe",
     "find_recipe",
     "list_recipes",
@@ -186,7 +191,7 @@ def _set_dotted(tree: dict, key: str, value: Any, text: str) -> None:
 def _merge(base: Any, over: Any, key: str = "") -> Any:
     """Deep-merge mappings (``over`` wins); lists and scalars are replaced.
 
-    A plugin spec (the keys in ``_schema.PLUGIN_SPECS``) that names a different plugin replaces
+    A plugin spec (a :class:`Plugin` key of the schema) that names a different plugin replaces
     the base spec instead of merging into it, so the old plugin's kwargs do not leak into the
     new one.
     """
@@ -204,7 +209,7 @@ def _merge(base: Any, over: Any, key: str = "") -> Any:
 def _is_spec_key(key: str) -> bool:
     import fnmatch
 
-    return any(fnmatch.fnmatchcase(key, pattern) for pattern in _schema.PLUGIN_SPECS)
+    return any(fnmatch.fnmatchcase(key, pattern) for pattern in plugin_paths())
 
 
 class _Loaded:
@@ -290,11 +295,125 @@ def _load_file(
     loaded.add(data, str(path), lines)
 
 
-# -- validation --------------------------------------------------------------------------------
+# -- the schema vocabulary ---------------------------------------------------------------------
+MISSING = "???"  # OmegaConf's mandatory-value marker
+
+
+@dataclasses.dataclass(frozen=True)
+class Plugin:
+    """Schema marker (``Annotated[str | dict, Plugin("heads")]``): a plugin spec, a registry
+    name or ``{name: ..., **kwargs}``, checked by the registry of ``kind``."""
+
+    kind: str
+
+
+@dataclasses.dataclass(frozen=True)
+class KwargsOf:
+    """Schema marker (``Annotated[dict, KwargsOf("pkg.mod:Callable")]``): an open mapping
+    whose keys must be parameters of a callable, imported by name only when checked.
+
+    Attributes:
+        target: ``"module:attribute"`` of the callable (a class: its ``__init__``).
+        exclude: parameters the recipe may not set (the library passes them itself).
+        construct: also call ``target(**value)`` so that its own checks run (a dataclass's
+            ``__post_init__``): an error naming a field is reported at ``section.field``.
+        what: how the message names a key that is not a parameter.
+    """
+
+    target: str
+    exclude: tuple[str, ...] = ()
+    construct: bool = False
+    what: str = ""
+
+    def resolve(self):
+        import importlib
+
+        module, _, attr = self.target.partition(":")
+        return getattr(importlib.import_module(module), attr)
+
+    def accepted(self) -> list[str]:
+        fn = self.resolve()
+        params = inspect.signature(fn.__init__ if isinstance(fn, type) else fn).parameters
+        skip = {"self", *self.exclude}
+        return [
+            k
+            for k, p in params.items()
+            if k not in skip and p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)
+        ]
+
+
+def removed(**keys: tuple[str, Any]):
+    """Class decorator for a schema dataclass: keys that no longer exist, each as ``(message
+    naming the replacement, the value older saved recipes carry)``. A recipe that sets one to
+    another value is refused with the message; the old value (a ``config.yaml`` or checkpoint
+    written before the key went) is dropped, so old runs still load."""
+
+    def mark(cls):
+        cls.__removed_keys__ = {**getattr(cls, "__removed_keys__", {}), **keys}
+        return cls
+
+    return mark
+
+
+def _default_schema():
+    """The schema a recipe is checked against: ``stcmot.recipe.Recipe`` (imported on first
+    use, by name, so that this engine knows no section of its own)."""
+    import importlib
+
+    return importlib.import_module(DEFAULT_SCHEMA.partition(":")[0]).Recipe
+
+
+DEFAULT_SCHEMA = "stcmot.recipe:Recipe"
+
+
+def _unwrap(tp: Any) -> tuple[Any, tuple]:
+    if typing.get_origin(tp) is typing.Annotated:
+        base, *meta = typing.get_args(tp)
+        return base, tuple(meta)
+    return tp, ()
+
+
+def _marker(meta: tuple, kind: type):
+    return next((m for m in meta if isinstance(m, kind)), None)
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    import sys
+
+    module = sys.modules.get(cls.__module__)
+    return typing.get_type_hints(cls, vars(module) if module else None, include_extras=True)
+
+
+def plugin_paths(schema: type | None = None) -> dict[str, str]:
+    """Dotted key pattern -> registry kind of every plugin spec in the schema
+    (``{"model.backbone": "backbones", "model.heads.*": "heads", ...}``)."""
+    out: dict[str, str] = {}
+
+    def walk(tp: Any, key: str) -> None:
+        base, meta = _unwrap(tp)
+        plugin = _marker(meta, Plugin)
+        if plugin is not None:
+            out[key] = plugin.kind
+            return
+        origin = typing.get_origin(base)
+        if origin in _UNIONS:
+            for arg in typing.get_args(base):
+                walk(arg, key)
+        elif origin is dict:
+            walk(typing.get_args(base)[1], f"{key}.*")
+        elif dataclasses.is_dataclass(base):
+            for name, sub in _hints(base).items():
+                walk(sub, f"{key}.{name}".lstrip("."))
+
+    walk(schema or _default_schema(), "")
+    return out
+
+
 def _type_name(tp: Any) -> str:
-    origin = typing.get_origin(tp)
-    if tp is _schema.Spec:
+    tp, meta = _unwrap(tp)
+    if _marker(meta, Plugin):
         return "a plugin name or {name: ..., ...}"
+    origin = typing.get_origin(tp)
     if tp is dict or origin is dict:
         return "a mapping"
     if origin in _UNIONS:
@@ -306,31 +425,48 @@ def _type_name(tp: Any) -> str:
     if origin in (list, Sequence):
         (arg,) = typing.get_args(tp) or (Any,)
         return f"a list of {_type_name(arg)}"
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"a list of {_type_name(args[0])}"
+        return f"a list of {len(args)} ({', '.join(_type_name(a) for a in args)})"
     if dataclasses.is_dataclass(tp):
         return "a section (mapping)"
     return getattr(tp, "__name__", str(tp))
 
 
 def _matches(value: Any, tp: Any) -> bool:
-    """Shallow type test (lists and sections are walked by the caller)."""
+    """Shallow type test (lists, tuples and sections are walked by the caller)."""
+    tp, meta = _unwrap(tp)
     origin = typing.get_origin(tp)
     if tp is Any:
         return True
+    if _marker(meta, Plugin):
+        if value is None:
+            return origin in _UNIONS and type(None) in typing.get_args(tp)
+        return isinstance(value, str) or (
+            isinstance(value, dict) and isinstance(value.get("name"), str)
+        )
     if origin in _UNIONS:
         return any(_matches(value, a) for a in typing.get_args(tp))
     if tp is type(None):
         return value is None
     if origin is Literal:
         return value in typing.get_args(tp)
-    if tp is _schema.Spec:
-        return isinstance(value, str) or (
-            isinstance(value, dict) and isinstance(value.get("name"), str)
-        )
     if tp is dict or origin is dict or dataclasses.is_dataclass(tp):
         return isinstance(value, dict)
     if origin is list:
         (arg,) = typing.get_args(tp)
         return isinstance(value, list) and all(_matches(v, arg) for v in value)
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            return False
+        if len(args) == 2 and args[1] is Ellipsis:
+            return all(_matches(v, args[0]) for v in value)
+        return len(value) == len(args) and all(
+            _matches(v, a) for v, a in zip(value, args, strict=True)
+        )
     if tp is bool:
         return isinstance(value, bool)
     if tp is int:
@@ -342,32 +478,96 @@ def _matches(value: Any, tp: Any) -> bool:
     return isinstance(value, tp)
 
 
-def _hints(cls: type) -> dict[str, Any]:
-    return typing.get_type_hints(cls, vars(_schema))
+class _Build:
+    """One walk of a resolved recipe tree against the schema: checks every key and value, then
+    constructs each section's class (its ``__post_init__`` holds its rules)."""
 
+    def __init__(self, loaded: _Loaded | None, signatures: bool) -> None:
+        self.loaded = loaded
+        self.signatures = signatures
 
-def _validate(value: Any, tp: Any, key: str, loaded: _Loaded) -> None:
-    def fail(message: str, at: str = key) -> None:
-        file, line = loaded.where(at)
-        raise RecipeError(message, file=file, line=line, field=at or None)
+    def fail(self, message: str, key: str) -> typing.NoReturn:
+        file, line = self.loaded.where(key) if self.loaded else (None, None)
+        raise RecipeError(message, file=file, line=line, field=key or None)
 
-    if isinstance(value, str) and value == _schema.MISSING:
-        fail(f"missing required value (expected {_type_name(tp)})")
-    if dataclasses.is_dataclass(tp):
-        if not isinstance(value, dict):
-            fail(f"expected {_type_name(tp)}, got {_describe(value)}")
-        hints = _hints(tp)
+    def __call__(self, value: Any, tp: Any, key: str) -> Any:
+        if isinstance(value, str) and value == MISSING:
+            self.fail(f"missing required value (expected {_type_name(tp)})", key)
+        base, meta = _unwrap(tp)
+        if not _matches(value, tp):
+            self.fail(f"expected {_type_name(tp)}, got {_describe(value)}", key)
+        if _marker(meta, Plugin) is not None or value is None:
+            return copy.deepcopy(value)
+        kwargs = _marker(meta, KwargsOf)
+        if kwargs is not None:
+            return self.kwargs(value, kwargs, key)
+        origin = typing.get_origin(base)
+        if origin in _UNIONS:  # the first member the value matches
+            arg = next(a for a in typing.get_args(base) if _matches(value, a))
+            return self(value, arg, key)
+        if dataclasses.is_dataclass(base):
+            return self.section(value, base, key)
+        if origin is dict:
+            sub = typing.get_args(base)[1] if typing.get_args(base) else Any
+            return {k: self(v, sub, f"{key}.{k}") for k, v in value.items()}
+        if origin is tuple:
+            args = typing.get_args(base)
+            if len(args) == 2 and args[1] is Ellipsis:
+                args = (args[0],) * len(value)
+            return tuple(self(v, a, key) for v, a in zip(value, args, strict=True))
+        if origin is list:
+            (arg,) = typing.get_args(base)
+            return [self(v, arg, key) for v in value]
+        if base is float and isinstance(value, int):
+            return float(value)
+        return copy.deepcopy(value)
+
+    def section(self, value: dict, cls: type, key: str) -> Any:
+        hints = {k: t for k, t in _hints(cls).items() if not k.startswith("_")}
+        gone = getattr(cls, "__removed_keys__", {})
+        for k in [k for k in value if k in gone]:
+            message, carried = gone[k]
+            if value[k] != carried:
+                self.fail(message, f"{key}.{k}".lstrip("."))
+            del value[k]  # the value an older saved recipe carries: no effect, dropped
         for k in value:
+            where = f"{key}.{k}".lstrip(".")
             if k not in hints:
                 hint = did_you_mean(str(k), list(hints), cutoff=0.6)
-                fail(
-                    f"unknown key{hint} (valid keys: {', '.join(hints)})", f"{key}.{k}".lstrip(".")
-                )
+                self.fail(f"unknown key{hint} (valid keys: {', '.join(hints)})", where)
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        args = {}
         for k, sub_tp in hints.items():
-            _validate(value.get(k), sub_tp, f"{key}.{k}".lstrip("."), loaded)
-        return
-    if not _matches(value, tp):
-        fail(f"expected {_type_name(tp)}, got {_describe(value)}")
+            where = f"{key}.{k}".lstrip(".")
+            if k in value:
+                args[k] = self(value[k], sub_tp, where)
+            elif k in fields and (
+                fields[k].default is dataclasses.MISSING
+                and fields[k].default_factory is dataclasses.MISSING
+            ):
+                self.fail(f"missing required value (expected {_type_name(sub_tp)})", where)
+        return self.construct(cls, args, key)
+
+    def construct(self, cls: Any, args: dict, key: str) -> Any:
+        try:
+            return cls(**args)
+        except StcmotError as exc:  # a rule of the class, naming its field (or not)
+            where = key if exc.field is None else f"{key}.{exc.field}".lstrip(".")
+            self.fail(exc.message, where)
+        except (TypeError, ValueError) as exc:
+            self.fail(f"invalid value: {' '.join(str(exc).split())}", key)
+
+    def kwargs(self, value: dict, marker: KwargsOf, key: str) -> dict:
+        if self.signatures:
+            accepted = marker.accepted()
+            for k in value:
+                if k not in accepted:
+                    hint = did_you_mean(str(k), accepted, cutoff=0.6)
+                    what = marker.what or f"not an argument of {marker.target.split(':')[-1]}"
+                    self.fail(f"{what}{hint}", f"{key}.{k}")
+            if marker.construct:
+                self.construct(marker.resolve(), dict(value), key)
+        return copy.deepcopy(value)
 
 
 def _describe(value: Any) -> str:
@@ -379,120 +579,19 @@ def _describe(value: Any) -> str:
     return f"{type(value).__name__} {text}"
 
 
-def _check_semantics(tree: dict, loaded: _Loaded) -> None:
-    """Cross-field rules the types cannot say."""
+def instantiate(cls: type, value: Mapping, key: str = "") -> Any:
+    """A schema section's object (``DataConfig``, ``OptimConfig``, ...) from a mapping of a
+    resolved recipe (a DictConfig or dict): the same checks as :func:`load_recipe`, without
+    file and line. ``key`` names the section in the messages (``"data"``)."""
+    if type(value).__module__.startswith("omegaconf"):
+        from omegaconf import OmegaConf
 
-    def fail(message: str, key: str) -> None:
-        file, line = loaded.where(key)
-        raise RecipeError(message, file=file, line=line, field=key)
-
-    data = tree["data"]
-    size = data["input_size"]
-    if len(size) != 2 or any(s <= 0 or s % 32 for s in size):
-        fail(
-            f"expected [height, width], both positive multiples of 32, got {size}",
-            "data.input_size",
-        )
-    crop = data["augment"]["crop"]
-    if crop is not None and (
-        len(crop) != 2
-        or any(s <= 0 or s % 32 for s in crop)
-        or any(c > s for c, s in zip(crop, size, strict=True))
-    ):
-        fail(
-            f"expected [height, width], positive multiples of 32 and at most data.input_size "
-            f"{list(size)}, got {list(crop)}",
-            "data.augment.crop",
-        )
-    if len(data["classes"]) != data["num_classes"]:
-        fail(
-            f"data.classes lists {len(data['classes'])} classes but data.num_classes is {data['num_classes']}",
-            "data.num_classes",
-        )
-    for key in ("batch_size", "max_objects"):
-        if data[key] < 1:
-            fail(f"expected a positive integer, got {data[key]}", f"data.{key}")
-    for key in ("num_workers", "min_radius"):
-        if data[key] < 0:
-            fail(f"expected an integer >= 0, got {data[key]}", f"data.{key}")
-    if not 0 < data["min_overlap"] < 1:
-        fail(
-            f"expected an IoU strictly between 0 and 1, got {data['min_overlap']}",
-            "data.min_overlap",
-        )
-    if tree["optim"]["lr"] <= 0:
-        fail(f"expected a positive learning rate, got {tree['optim']['lr']}", "optim.lr")
-    decay = tree["optim"]["ema_decay"]
-    if decay is not None and not 0 < decay < 1:
-        fail(
-            f"expected a decay strictly between 0 and 1 (or null: off), got {decay}",
-            "optim.ema_decay",
-        )
-    weights = (tree["model"].get("loss") or {}).get("hm_class_weights")
-    if weights is not None and weights != "balanced":
-        n = data["num_classes"]
-        if not (
-            isinstance(weights, list)
-            and len(weights) == n
-            and all(
-                isinstance(w, (int, float)) and not isinstance(w, bool) and 0 < w < float("inf")
-                for w in weights
-            )
-        ):
-            fail(
-                f"expected 'balanced' or a list of {n} positive numbers (one per class), "
-                f"got {weights}",
-                "model.loss.hm_class_weights",
-            )
+        value = OmegaConf.to_container(value, resolve=True)
+    return _Build(None, signatures=False)(dict(value), cls, key)
 
 
-def _refuse_unknown(
-    keys: Iterable[Any],
-    accepted: list[str],
-    prefix: str,
-    what: str,
-    loaded: _Loaded,
-    suffix: str = "",
-) -> None:
-    """A :class:`RecipeError` at the first of ``keys`` not in ``accepted``: its file and line,
-    ``what``, the closest accepted names, then ``suffix``."""
-    for k in keys:
-        if k not in accepted:
-            hint = did_you_mean(str(k), accepted, cutoff=0.6)
-            file, line = loaded.where(f"{prefix}.{k}")
-            raise RecipeError(f"{what}{hint}{suffix}", file=file, line=line, field=f"{prefix}.{k}")
-
-
-def _check_trainer(tree: dict, loaded: _Loaded) -> None:
-    """Every ``trainer`` key must be a ``lightning.Trainer`` argument."""
-    try:
-        from lightning import Trainer
-    except ImportError:  # pragma: no cover - lightning is a hard dependency
-        return
-    accepted = [k for k in inspect.signature(Trainer.__init__).parameters if k != "self"]
-    _refuse_unknown(
-        tree["trainer"], accepted, "trainer", "not a lightning.Trainer argument", loaded
-    )
-
-
-def _check_loss(tree: dict, loaded: _Loaded) -> None:
-    """Every ``model.loss`` key must be a :class:`~stcmot.losses.STCMOTLoss` argument."""
-    from stcmot.losses import STCMOTLoss
-
-    params = inspect.signature(STCMOTLoss.__init__).parameters
-    accepted = [k for k in params if k not in ("self", "num_ids", "dim")]
-    _refuse_unknown(
-        tree["model"].get("loss") or {},
-        accepted,
-        "model.loss",
-        "not a loss setting",
-        loaded,
-        suffix=f" (settings: {', '.join(accepted)})",
-    )
-
-
-def _plugin_values(tree: dict) -> Iterable[tuple[str, Any, str]]:
-    for pattern, kind in _schema.PLUGIN_SPECS.items():
+def _plugin_values(tree: dict, paths: Mapping[str, str]) -> Iterable[tuple[str, Any, str]]:
+    for pattern, kind in paths.items():
         head, _, tail = pattern.partition(".*")
         node: Any = tree
         for part in head.split("."):
@@ -513,7 +612,7 @@ def check_plugins(
 
     regs = all_registries()
     wanted = set(regs) if kinds is None else set(kinds)
-    for key, spec, kind in _plugin_values(tree):
+    for key, spec, kind in _plugin_values(tree, plugin_paths()):
         if kind not in wanted:
             continue
         try:
@@ -526,6 +625,42 @@ def check_plugins(
             )
             field = key if exc.field is None else f"{key}.{exc.field}"
             raise RecipeError(exc.message, file=file, line=line, field=field) from None
+
+
+def _defaults(schema: type) -> dict:
+    """The schema's defaults as a plain tree (required values are ``MISSING``)."""
+    out = {}
+    for f in dataclasses.fields(schema):
+        if f.name.startswith("_"):
+            continue
+        if f.default is not dataclasses.MISSING:
+            value = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            value = f.default_factory()
+        else:
+            value = MISSING
+        out[f.name] = _plain(value)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return _defaults_of(value)
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    return value
+
+
+def _defaults_of(obj: Any) -> dict:
+    return {
+        f.name: _plain(getattr(obj, f.name))
+        for f in dataclasses.fields(obj)
+        if not f.name.startswith("_")
+    }
 
 
 # -- the public loader ----------------------------------------------------------------------------
@@ -542,7 +677,9 @@ def load_recipe(
         recipe: a path, a bundled recipe name, or a mapping (already-loaded recipe content).
         overrides: ``key=value`` strings applied last (values parsed as YAML).
         plugins: registry kinds whose specs to check (``None`` = all kinds; ``()`` = none).
-        check_trainer: check ``trainer`` keys against ``lightning.Trainer`` (imports Lightning).
+        check_trainer: check the keys of open sections against the signatures they are passed
+            to (``trainer`` against ``lightning.Trainer``, ``model.loss`` against the loss:
+            imports them), and construct the classes those sections name.
 
     Returns:
         An ``omegaconf.DictConfig`` (struct mode: reading an unknown key raises), resolved.
@@ -553,8 +690,9 @@ def load_recipe(
     from omegaconf import OmegaConf
     from omegaconf.errors import OmegaConfBaseException
 
+    schema = _default_schema()
     loaded = _Loaded()
-    loaded.add(dataclasses.asdict(_schema.Recipe()), "defaults", {})
+    loaded.add(_defaults(schema), "defaults", {})
     if isinstance(recipe, Mapping) or type(recipe).__module__.startswith("omegaconf"):
         data = (
             OmegaConf.to_container(recipe)
@@ -568,7 +706,7 @@ def load_recipe(
         path = find_recipe(recipe)
         _load_file(path, loaded, ())
         default_name = path.stem
-    if loaded.tree.get("name") in (None, _schema.MISSING):
+    if loaded.tree.get("name") in (None, MISSING):
         loaded.tree["name"] = default_name
     over_tree: dict = {}
     for key, value, text in parse_overrides(overrides):
@@ -593,11 +731,7 @@ def load_recipe(
         raise RecipeError(
             f"cannot resolve interpolation: {msg}", file=file, line=line, field=key or None
         ) from None
-    _validate(resolved, _schema.Recipe, "", loaded)
-    _check_semantics(resolved, loaded)
-    if check_trainer:
-        _check_trainer(resolved, loaded)
-        _check_loss(resolved, loaded)
+    _Build(loaded, signatures=check_trainer)(resolved, schema, "")
     if plugins is None or list(plugins):
         check_plugins(resolved, plugins, loaded)
     cfg = OmegaConf.create(resolved)

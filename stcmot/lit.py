@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import lightning as L
@@ -13,6 +14,7 @@ from stcmot._hardware import resolve_channels_last
 from stcmot.errors import StcmotError
 from stcmot.losses import STCMOTLoss
 from stcmot.models.network import build_network
+from stcmot.optim import OptimConfig, build_optimizer
 
 
 def target_boxes(frame: Mapping[str, torch.Tensor], stride: int = 4) -> list[torch.Tensor]:
@@ -64,27 +66,90 @@ def match_counts(
 
 
 class STCMOTModule(L.LightningModule):
-    """STCMOT training as Lightning expects it.
+    """STCMOT training as Lightning expects it: any network, the STCMOT loss, the optimiser.
+
+    A recipe-free use::
+
+        net = STCMOTNet(backbone, det, reid, tebm=tebm, tdrm=tdrm)
+        module = STCMOTModule(net, num_ids=dm.num_ids, lr=2e-3, lr_steps=(10,))
+        lightning.Trainer(max_epochs=12).fit(module, datamodule=dm)
 
     Args:
-        recipe: the resolved recipe as a plain mapping (stored in every checkpoint, so that
-            :func:`stcmot.load_model` rebuilds the network through the registries).
-        num_ids: identities per class of the training split (sizes the ReID classifiers).
-        net: the recipe's network when already built (default: built here).
+        net: the two-frame network (:class:`~stcmot.models.network.STCMOTNet`).
+        num_ids: identities per class of the training split (sizes the ReID classifiers;
+            :attr:`PairDataModule.num_ids <stcmot.data.datamodule.PairDataModule.num_ids>`).
+        optim: :class:`~stcmot.optim.OptimConfig` (or a mapping of its fields).
+        loss: keyword arguments of :class:`~stcmot.losses.STCMOTLoss` (term weights, ...).
+        channels_last: run the network on NHWC tensors (a speed option, same numbers).
+        val_threshold: score threshold of the validation precision / recall / F1.
+        recipe: the resolved recipe this module was built from, if any (stored in every
+            checkpoint, so that :func:`stcmot.load_model` rebuilds the network through the
+            registries); :meth:`from_recipe` sets it.
+        **optim_fields: :class:`~stcmot.optim.OptimConfig` fields given one by one
+            (``lr=...``), applied over ``optim``.
     """
 
-    def __init__(self, recipe: Mapping[str, Any], num_ids: list[int], net=None) -> None:
+    def __init__(
+        self,
+        net: torch.nn.Module,
+        num_ids: Sequence[int],
+        *,
+        optim: OptimConfig | Mapping[str, Any] | None = None,
+        loss: Mapping[str, Any] | None = None,
+        channels_last: bool = False,
+        val_threshold: float = 0.4,
+        recipe: Mapping[str, Any] | None = None,
+        **optim_fields: Any,
+    ) -> None:
         super().__init__()
-        self.save_hyperparameters({"recipe": dict(recipe), "num_ids": list(num_ids)})
-        model = recipe["model"]
-        # ``net``: an already-built network of this recipe (fit builds it first, so that a bad
-        # model section fails before any data work)
-        self.net = net if net is not None else build_network(model, recipe["data"]["input_size"])
-        self.loss = STCMOTLoss(num_ids, int(model["reid_dim"]), **dict(model.get("loss") or {}))
-        self.optim_cfg = dict(recipe["optim"])
-        self.channels_last = resolve_channels_last(model, recipe.get("trainer") or {})
-        self.val_threshold = 0.4  # official high-score band
+        optim = _optim_config(optim, optim_fields)
+        loss = dict(loss or {})
+        dim = getattr(getattr(net, "reid", None), "dim", None)
+        if dim is None:
+            raise StcmotError(
+                f"{type(net).__name__} has no reid head with a dim: STCMOTModule trains an "
+                "STCMOTNet (backbone, det, reid, tebm, tdrm)"
+            )
+        hparams: dict[str, Any] = {"num_ids": [int(n) for n in num_ids]}
+        if recipe is not None:
+            hparams["recipe"] = dict(recipe)  # what load_model rebuilds the network from
+        hparams.update(
+            optim=dataclasses.asdict(optim),
+            loss=loss,
+            channels_last=bool(channels_last),
+            val_threshold=float(val_threshold),
+        )
+        self.save_hyperparameters(hparams)
+        self.net = net
+        self.loss = STCMOTLoss(num_ids, int(dim), **loss)
+        self.optim = optim
+        self.channels_last = bool(channels_last)
+        self.val_threshold = float(val_threshold)  # official high-score band 0.4
         self._val_counts = [0, 0, 0]
+
+    @classmethod
+    def from_recipe(cls, recipe: Any, num_ids: Sequence[int], net=None) -> STCMOTModule:
+        """The module of a resolved recipe (a DictConfig or plain mapping): its network (built
+        through the registries unless ``net`` is given: fit builds it first, so that a bad
+        model section fails before any data work), loss, optimiser and layout."""
+        from stcmot.config import instantiate
+        from stcmot.models.config import ModelConfig
+
+        if type(recipe).__module__.startswith("omegaconf"):
+            from omegaconf import OmegaConf
+
+            recipe = OmegaConf.to_container(recipe, resolve=True)
+        model = instantiate(ModelConfig, recipe["model"], "model")
+        if net is None:
+            net = build_network(recipe["model"], recipe["data"]["input_size"])
+        return cls(
+            net,
+            num_ids,
+            optim=instantiate(OptimConfig, recipe["optim"], "optim"),
+            loss=model.loss,
+            channels_last=resolve_channels_last(recipe["model"], recipe.get("trainer") or {}),
+            recipe=recipe,
+        )
 
     def forward(self, prev_images, cur_images):
         return self.net(prev_images, cur_images)
@@ -112,7 +177,7 @@ class STCMOTModule(L.LightningModule):
         if not torch.isfinite(loss):
             bad = [k for k, v in terms.items() if not torch.isfinite(v)]
             where = f"epoch {self.current_epoch} step {self.global_step} (terms: {', '.join(bad) or 'loss'})"
-            if self.optim_cfg.get("nonfinite", "stop") == "skip":
+            if self.optim.nonfinite == "skip":
                 import warnings
 
                 warnings.warn(
@@ -153,27 +218,24 @@ class STCMOTModule(L.LightningModule):
         self._val_counts = [0, 0, 0]
 
     def configure_optimizers(self):
-        cfg = self.optim_cfg
         groups = [{"params": self.net.parameters()}, {"params": self.loss.parameters()}]
-        name = cfg["name"]
-        if name == "adam":
-            opt = torch.optim.Adam(groups, lr=cfg["lr"], weight_decay=cfg["weight_decay"])
-        elif name == "adamw":
-            opt = torch.optim.AdamW(groups, lr=cfg["lr"], weight_decay=cfg["weight_decay"])
-        else:
-            opt = torch.optim.SGD(
-                groups, lr=cfg["lr"], momentum=cfg["momentum"], weight_decay=cfg["weight_decay"]
-            )
-        steps, gamma, warmup = (
-            list(cfg["lr_steps"]),
-            float(cfg["lr_gamma"]),
-            int(cfg["warmup_epochs"]),
-        )
-
-        def factor(epoch: int) -> float:
-            # paper: x0.1 once epoch 20 is finished; optional linear warm-up first
-            f = gamma ** sum(epoch >= s for s in steps)
-            return f * min(1.0, (epoch + 1) / (warmup + 1)) if warmup > 0 else f
-
-        sched = torch.optim.lr_scheduler.LambdaLR(opt, factor)
+        opt, sched = build_optimizer(self.optim, groups)
         return {"optimizer": opt, "lr_scheduler": {"scheduler": sched, "interval": "epoch"}}
+
+
+def _optim_config(optim, fields: Mapping[str, Any]) -> OptimConfig:
+    """An :class:`OptimConfig` from a config, a mapping or None, with ``fields`` over it."""
+    if optim is None:
+        optim = OptimConfig()
+    elif not isinstance(optim, OptimConfig):
+        optim = OptimConfig(**dict(optim))
+    if fields:
+        known = {f.name for f in dataclasses.fields(OptimConfig)}
+        unknown = sorted(set(fields) - known)
+        if unknown:
+            raise StcmotError(
+                f"STCMOTModule got unknown argument(s) {', '.join(unknown)} (the optimiser "
+                f"settings are {', '.join(sorted(known))})"
+            )
+        optim = dataclasses.replace(optim, **fields)
+    return optim

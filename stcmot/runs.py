@@ -4,11 +4,27 @@ from __future__ import annotations
 
 import os
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 from stcmot.errors import StcmotError
 
 _NAME_RE = re.compile(r"^[\w.+-]+$")
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """Where a run's folder goes (the recipe's ``run`` section).
+
+    Attributes:
+        root: runs go to ``<root>/<verb>/<name>``.
+        name: the run name (default: the recipe's name).
+        exist_ok: reuse the folder instead of adding ``-2``, ``-3``, ...
+    """
+
+    root: str = "runs"
+    name: str | None = None
+    exist_ok: bool = False
 
 
 def new_run_dir(root: str | os.PathLike, verb: str, name: str, *, exist_ok: bool = False) -> Path:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 from pathlib import Path
 from typing import Any
@@ -324,12 +325,12 @@ def fit(
 
     recipe = _container(cfg)
     net = build_network(recipe["model"], recipe["data"]["input_size"])  # model errors first
-    dm = PairDataModule(cfg.data, seed=int(cfg.seed))
+    dm = PairDataModule.from_recipe(cfg)
     dm.prepare_data()
     dm.setup("fit")
     if _resolve_class_weights(cfg, dm.class_counts):
         recipe = _container(cfg)
-    module = STCMOTModule(recipe, dm.num_ids, net=net)
+    module = STCMOTModule.from_recipe(recipe, dm.num_ids, net=net)
     if init:
         from stcmot.checkpoints import network_state, read_training_checkpoint
 
@@ -396,17 +397,20 @@ def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:
     from stcmot.lit import STCMOTModule
     from stcmot.runs import start_run
 
-    read_training_checkpoint(ckpt)  # a clear error for a bad file
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
-    dm = PairDataModule(cfg.data, seed=int(cfg.seed))
-    module = STCMOTModule.load_from_checkpoint(ckpt, map_location="cpu")
-    run_dir = start_run(cfg, stage, name)
-    trainer = make_trainer(cfg, run_dir)
+    data = PairDataModule.from_recipe(cfg).config
     # both stages run the validation loop on the chosen split (test has no labels of its own)
     if stage == "test":
-        dm.cfg["val"], dm.cfg["val_sequences"] = dm.cfg.get("test"), dm.cfg.get("test_sequences")
-    if not dm.cfg.get("val"):
+        data = dataclasses.replace(data, val=data.test, val_sequences=data.test_sequences)
+    if not data.val:
         raise StcmotError(f"the recipe has no data.{'test' if stage == 'test' else 'val'} split")
+    dm = PairDataModule(data, seed=int(cfg.seed))
+    saved = read_training_checkpoint(ckpt)
+    hp = saved["hyper_parameters"]
+    module = STCMOTModule.from_recipe(hp["recipe"], hp["num_ids"])
+    module.load_state_dict(saved["state_dict"])
+    run_dir = start_run(cfg, stage, name)
+    trainer = make_trainer(cfg, run_dir)
     with out_of_memory_hint(cfg, stage):
         trainer.validate(module, datamodule=dm)
     return run_dir

@@ -88,7 +88,7 @@ def test_the_module_follows_the_recipe_s_auto_layout(bf16_cpu):
     assert cfg["model"]["channels_last"] == "auto" and cfg["trainer"]["precision"] == "auto"
     for native in (True, False):
         bf16_cpu(native)
-        assert STCMOTModule(cfg, [2] * 10).channels_last is native
+        assert STCMOTModule.from_recipe(cfg, [2] * 10).channels_last is native
 
 
 @pytest.mark.parametrize(

@@ -351,7 +351,7 @@ def test_nonfinite_loss_stops_or_skips(tmp_path):
                 "data.num_classes=5",
             ],
         )
-        return STCMOTModule(OmegaConf.to_container(cfg), [3, 3, 3, 3, 3])
+        return STCMOTModule.from_recipe(OmegaConf.to_container(cfg), [3, 3, 3, 3, 3])
 
     k = 8
     frame = {
@@ -391,7 +391,7 @@ def test_channels_last_and_centre_only_box_heads_give_the_same_loss_and_gradient
             ],
         )
         torch.manual_seed(0)
-        m = STCMOTModule(OmegaConf.to_container(cfg), [3] * 10)
+        m = STCMOTModule.from_recipe(OmegaConf.to_container(cfg), [3] * 10)
         m.setup("fit")
         return m
 

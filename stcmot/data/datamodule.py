@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -11,39 +13,52 @@ import torch
 from torch.utils.data import DataLoader
 
 from stcmot.data import SAMPLERS, load_sequences
+from stcmot.data.config import DataConfig
 from stcmot.data.labels import ClassMap, LabelledSequence, label_sequences
 from stcmot.data.pairs import EpochShuffle, FramePairDataset, augment_config
 from stcmot.errors import DataError
 
 
 class PairDataModule(L.LightningDataModule):
-    """Frame pairs for training and evaluation, from a recipe's ``data`` section.
+    """Frame pairs for training and evaluation.
 
     Args:
-        data: the recipe's ``data`` section (a DictConfig or a plain mapping).
+        config: a :class:`~stcmot.data.config.DataConfig`, a mapping of its fields (a recipe's
+            ``data`` section), or None to give the fields as keyword arguments.
         seed: base seed of the per-item draws (the recipe's ``seed``).
+        **fields: :class:`~stcmot.data.config.DataConfig` fields (``train=``,
+            ``input_size=``, ...), applied over ``config``.
+
+    A recipe-free use: ``PairDataModule(train="data/synthetic/train", input_size=(320, 512),
+    batch_size=2, num_workers=0)``.
 
     After ``setup("fit")``, :attr:`num_ids` holds the number of training identities of each
     class (the size of each class's ReID classifier) and :attr:`class_counts` the number of
     trained boxes of each class over all training frames.
     """
 
-    def __init__(self, data: Any, seed: int = 0) -> None:
+    def __init__(
+        self, config: DataConfig | Mapping[str, Any] | None = None, *, seed: int = 0, **fields
+    ) -> None:
         super().__init__()
-        if type(data).__module__.startswith("omegaconf"):
-            from omegaconf import OmegaConf
+        from stcmot.config import instantiate
 
-            data = OmegaConf.to_container(data, resolve=True)
-        self.cfg = dict(data)
+        if config is None:
+            config = instantiate(DataConfig, fields, "data")
+        elif not isinstance(config, DataConfig):
+            config = instantiate(DataConfig, {**_plain(config), **fields}, "data")
+        elif fields:
+            config = dataclasses.replace(config, **fields)
+        self.config: DataConfig = config
         self.seed = int(seed)
-        self.class_map = ClassMap.from_recipe(self.cfg["classes"], self.cfg["untrained"])
+        self.class_map = ClassMap.from_recipe(config.classes, config.untrained)
         self.num_ids: list[int] | None = None
         self.class_counts: list[int] | None = None  # trained boxes per class (training split)
         self.datasets: dict[str, FramePairDataset] = {}
 
     @classmethod
     def from_recipe(cls, recipe) -> PairDataModule:
-        """Build from a whole recipe (name, path or loaded config)."""
+        """Build from a whole recipe (name, path or loaded config): ``data`` and ``seed``."""
         if isinstance(recipe, (str, Path)):
             from stcmot.config import load_recipe
 
@@ -53,7 +68,7 @@ class PairDataModule(L.LightningDataModule):
     # -- preparation ---------------------------------------------------------------------------
     def prepare_data(self) -> None:
         """Write the synthetic data set first when the recipe asks for it (``data.synth``)."""
-        synth = self.cfg.get("synth")
+        synth = self.config.synth
         if not synth:
             return
         from stcmot.data.synth import SynthConfig, ensure_synthesized
@@ -62,7 +77,7 @@ class PairDataModule(L.LightningDataModule):
         if "size" in base:
             base["size"] = tuple(base["size"])
         for split, seed_offset in (("train", 0), ("val", 1000)):
-            root = self.cfg.get(split)
+            root = getattr(self.config, split)
             if root:
                 conf = dict(base)
                 if split == "val":  # a smaller, differently seeded validation split
@@ -72,16 +87,16 @@ class PairDataModule(L.LightningDataModule):
                 ensure_synthesized(root, SynthConfig(**conf))
 
     def _labelled(self, split: str) -> tuple[list[LabelledSequence], list[int]]:
-        root = self.cfg.get(split)
+        root = getattr(self.config, split)
         if not root:
             raise DataError(f"the recipe has no data.{split} root", field=f"data.{split}")
-        names = self.cfg.get(f"{split}_sequences")
+        names = getattr(self.config, f"{split}_sequences")
         seqs = load_sequences(
-            root, self.cfg.get("format"), sequences=names, require_images=self.cfg["require_images"]
+            root, self.config.format, sequences=names, require_images=self.config.require_images
         )
         if not seqs:
             raise DataError("no sequences found", file=root, field=f"data.{split}")
-        return label_sequences(seqs, self.class_map, drop_occlusion=self.cfg.get("drop_occlusion"))
+        return label_sequences(seqs, self.class_map, drop_occlusion=self.config.drop_occlusion)
 
     def _dataset(self, split: str, train: bool) -> FramePairDataset:
         labelled, num_ids = self._labelled(split)
@@ -90,30 +105,26 @@ class PairDataModule(L.LightningDataModule):
             classes = np.concatenate([np.zeros(0, np.int64), *(seq.cls for seq in labelled)])
             counts = np.bincount(classes, minlength=self.class_map.num_classes)
             self.class_counts = [int(n) for n in counts]
-        spec = self.cfg["sampler"] if train else self.cfg["val_sampler"]
+        c = self.config
         return FramePairDataset(
             labelled,
             num_classes=self.class_map.num_classes,
-            input_size=tuple(self.cfg["input_size"]),
-            sampler=SAMPLERS.build(spec),
-            augment=augment_config(self.cfg["augment"], train=train),
-            max_objects=self.cfg["max_objects"],
-            min_radius=int(self.cfg.get("min_radius", 0)),
-            min_overlap=float(self.cfg.get("min_overlap", 0.7)),
+            input_size=c.input_size,
+            sampler=SAMPLERS.build(c.sampler if train else c.val_sampler),
+            augment=augment_config(c.augment, train=train),
+            max_objects=c.max_objects,
+            min_radius=c.min_radius,
+            min_overlap=c.min_overlap,
             seed=self.seed,
-            reduced_decode=bool(self.cfg.get("reduced_decode", True)),
+            reduced_decode=c.reduced_decode,
         )
 
     def setup(self, stage: str | None = None) -> None:
         if stage in (None, "fit") and "train" not in self.datasets:
             self.datasets["train"] = self._dataset("train", train=True)
-        if (
-            stage in (None, "fit", "validate")
-            and self.cfg.get("val")
-            and "val" not in self.datasets
-        ):
+        if stage in (None, "fit", "validate") and self.config.val and "val" not in self.datasets:
             self.datasets["val"] = self._dataset("val", train=False)
-        if stage in (None, "test") and self.cfg.get("test") and "test" not in self.datasets:
+        if stage in (None, "test") and self.config.test and "test" not in self.datasets:
             self.datasets["test"] = self._dataset("test", train=False)
 
     # -- loaders -------------------------------------------------------------------------------
@@ -122,11 +133,11 @@ class PairDataModule(L.LightningDataModule):
             raise DataError(
                 f"no {split} data: set data.{split} in the recipe", field=f"data.{split}"
             )
-        workers = int(self.cfg["num_workers"])
+        workers = self.config.num_workers
         batch = (
-            self.cfg["batch_size"]
+            self.config.batch_size
             if train
-            else (self.cfg.get("val_batch_size") or self.cfg["batch_size"])
+            else self.config.val_batch_size or self.config.batch_size
         )
         sampler = None
         if train:
@@ -157,3 +168,11 @@ class PairDataModule(L.LightningDataModule):
 
     def test_dataloader(self) -> DataLoader:
         return self._loader("test", train=False)
+
+
+def _plain(config: Any) -> dict:
+    if type(config).__module__.startswith("omegaconf"):
+        from omegaconf import OmegaConf
+
+        return OmegaConf.to_container(config, resolve=True)
+    return dict(config)

@@ -15,9 +15,10 @@ import torch
 from torch.utils.data import Dataset
 from torch.utils.data.distributed import DistributedSampler
 
+from stcmot.data.config import REDUCED_DECODE
 from stcmot.data.labels import LabelledSequence
 from stcmot.data.samplers import PairSampler
-from stcmot.data.targets import FrameTargets, build_targets
+from stcmot.data.targets import MAX_OBJECTS, MIN_OVERLAP, MIN_RADIUS, FrameTargets, build_targets
 from stcmot.data.transforms import (
     AugmentConfig,
     AugmentedFrame,
@@ -67,11 +68,11 @@ class FramePairDataset(Dataset):
         input_size: tuple[int, int],
         sampler: PairSampler,
         augment: AugmentConfig,
-        max_objects: int = 200,
-        min_radius: int = 0,
-        min_overlap: float = 0.7,
+        max_objects: int = MAX_OBJECTS,
+        min_radius: int = MIN_RADIUS,
+        min_overlap: float = MIN_OVERLAP,
         seed: int = 0,
-        reduced_decode: bool = True,
+        reduced_decode: bool = REDUCED_DECODE,
     ) -> None:
         self.sequences = list(sequences)
         for ls in self.sequences:
@@ -186,20 +187,14 @@ def _frame_dict(frame: AugmentedFrame, targets: FrameTargets) -> dict[str, torch
 
 
 def augment_config(section, *, train: bool) -> AugmentConfig:
-    """An :class:`AugmentConfig` from a recipe's ``data.augment`` section."""
-    hsv = None if section.get("hsv") is None else tuple(float(v) for v in section["hsv"])
-    crop = None if section.get("crop") is None else tuple(int(v) for v in section["crop"])
-    return AugmentConfig(
-        hsv=hsv,
-        degrees=float(section["degrees"]),
-        translate=float(section["translate"]),
-        scale=tuple(float(v) for v in section["scale"]),
-        shear=float(section["shear"]),
-        flip=float(section["flip"]),
-        pair_consistent=bool(section["pair_consistent"]),
-        enabled=bool(section["enabled"]) and train,
-        crop=crop,
-    )
+    """An :class:`AugmentConfig` from a recipe's ``data.augment`` section (checked as the recipe
+    is); ``train=False`` keeps the settings but turns the random draws off (letterbox only)."""
+    import dataclasses
+
+    from stcmot.config import instantiate
+
+    config = section if isinstance(section, AugmentConfig) else instantiate(AugmentConfig, section)
+    return config if train else dataclasses.replace(config, enabled=False)
 
 
 class EpochShuffle(DistributedSampler):

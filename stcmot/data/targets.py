@@ -53,7 +53,14 @@ class FrameTargets:
     truncated: bool
 
 
-def gaussian_radius(height, width, min_overlap: float = 0.7) -> np.ndarray:
+# Official CenterNet / FairMOT target settings (``data.max_objects``, ``data.min_radius``,
+# ``data.min_overlap`` of a recipe; every default below refers to these).
+MAX_OBJECTS = 200  # K, target slots per frame
+MIN_RADIUS = 0  # smallest Gaussian radius in output cells
+MIN_OVERLAP = 0.7  # the IoU CenterNet's Gaussian radius keeps
+
+
+def gaussian_radius(height, width, min_overlap: float = MIN_OVERLAP) -> np.ndarray:
     """CenterNet's Gaussian radius for boxes of the given size (vectorized).
 
     The smallest of the three radii from CornerNet's three cases (both corners moved inward,
@@ -109,9 +116,9 @@ def build_targets(
     num_classes: int,
     input_size: tuple[int, int],
     stride: int = 4,
-    max_objects: int = 200,
-    min_overlap: float = 0.7,
-    min_radius: int = 0,
+    max_objects: int = MAX_OBJECTS,
+    min_overlap: float = MIN_OVERLAP,
+    min_radius: int = MIN_RADIUS,
 ) -> FrameTargets:
     """CenterNet targets of one frame (official ``jde_stcmot.py`` target loop, vectorized).
 

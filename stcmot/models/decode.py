@@ -8,6 +8,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from stcmot.models.config import DecodeConfig
 from stcmot.ops import peak_nms
 
 
@@ -36,9 +37,9 @@ def decode(
     reg: Tensor | None,
     emb: Tensor | None = None,
     *,
-    top_k: int = 200,
+    top_k: int = DecodeConfig.top_k,
     stride: int = 4,
-    one_per_location: bool = False,
+    one_per_location: bool = DecodeConfig.one_per_location,
 ) -> DecodedBatch:
     """Top-K peaks over all classes and positions (one flat top-K over C*H*W).
 

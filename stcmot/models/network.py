@@ -6,6 +6,7 @@ keeps the previous frame's head outputs, so each frame costs one backbone pass.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -15,6 +16,7 @@ from torch import Tensor, nn
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
+from stcmot.models.config import DecodeConfig
 from stcmot.models.decode import decode
 from stcmot.ops import branch_at
 
@@ -50,9 +52,9 @@ class STCMOTNet(nn.Module):
         tdrm: nn.Module | None = None,
         *,
         input_size: tuple[int, int] = (608, 1088),
-        top_k: int = 200,
-        score_threshold: float = 0.1,
-        one_per_location: bool = False,
+        top_k: int = DecodeConfig.top_k,
+        score_threshold: float = DecodeConfig.score_threshold,
+        one_per_location: bool = DecodeConfig.one_per_location,
     ) -> None:
         super().__init__()
         self.backbone = backbone
@@ -70,19 +72,18 @@ class STCMOTNet(nn.Module):
         )
         self._prev: dict[str, Tensor] | None = None
 
-    DECODE_KEYS = ("top_k", "score_threshold", "one_per_location")
+    DECODE_KEYS = tuple(f.name for f in dataclasses.fields(DecodeConfig))
 
-    def configure_decode(self, decode: dict) -> None:
-        """Set the decode options of a recipe's ``model.decode`` (missing keys: defaults)."""
-        unknown = sorted(set(decode) - set(self.DECODE_KEYS))
-        if unknown:
-            raise StcmotError(
-                f"unknown model.decode key {unknown[0]!r} (known: {', '.join(self.DECODE_KEYS)})",
-                field=f"model.decode.{unknown[0]}",
-            )
-        self.top_k = int(decode.get("top_k", 200))
-        self.score_threshold = float(decode.get("score_threshold", 0.1))
-        self.one_per_location = bool(decode.get("one_per_location", False))
+    def configure_decode(self, decode: DecodeConfig | Mapping[str, Any]) -> None:
+        """Set the decode options: a :class:`~stcmot.models.config.DecodeConfig` or a recipe's
+        ``model.decode`` mapping (missing keys: the defaults; an unknown key is an error)."""
+        if not isinstance(decode, DecodeConfig):
+            from stcmot.config import instantiate
+
+            decode = instantiate(DecodeConfig, dict(decode), "model.decode")
+        self.top_k = decode.top_k
+        self.score_threshold = decode.score_threshold
+        self.one_per_location = decode.one_per_location
 
     def decode_maps(self, out: Mapping[str, Tensor], with_embeddings: bool = True):
         """:func:`~stcmot.models.decode.decode` of a frame's head outputs with this network's
@@ -264,7 +265,7 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
         built.get("tdrm"),
         input_size=tuple(input_size),
     )
-    net.configure_decode(dict(model.get("decode") or {}))
+    net.configure_decode(model.get("decode") or {})
     if model.get("weights"):
         from stcmot.checkpoints import load_network_weights
 
