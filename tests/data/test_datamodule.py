@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from stcmot import load_recipe, load_sequences
+from stcmot import StcmotError, load_recipe, load_sequences
 from stcmot.data.datamodule import PairDataModule
 from stcmot.data.synth import SynthConfig, synthesize
 
@@ -274,3 +274,54 @@ def _dataset(root, **kwargs):
         augment=augment_config(data.augment, train=True),
         **kwargs,
     )
+
+
+def test_every_augment_setting_reaches_the_items(synth_root):
+    """The AugmentConfig fields a recipe could not reach before (min_size, min_area_ratio,
+    max_aspect, antialias) now change what a training item holds."""
+
+    def item(*overrides):
+        dm = _dm(synth_root, "data.reduced_decode=false", *overrides)
+        return dm.datasets["train"][(4, 0)]["cur"]
+
+    def boxes(*overrides):  # kept boxes over eight items
+        dm = _dm(synth_root, "data.reduced_decode=false", *overrides)
+        return sum(int(dm.datasets["train"][(i, 0)]["cur"]["mask"].sum()) for i in range(8))
+
+    base = item()
+    assert int(base["mask"].sum()) > 0
+    # antialias: an area resize before the warp, so other pixels, the same boxes
+    smooth = item("data.augment.antialias=true")
+    assert not torch.equal(smooth["image"], base["image"])
+    torch.testing.assert_close(smooth["wh"], base["wh"])
+    # box filters: larger minimum size / area share / a tighter aspect cap keep fewer boxes
+    for setting in (
+        "data.augment.min_size=12",
+        "data.augment.min_area_ratio=1.5",
+        "data.augment.max_aspect=1.2",
+    ):
+        assert boxes(setting) < boxes(), setting
+
+
+def test_a_python_data_module_needs_no_recipe(synth_root):
+    """PairDataModule from keyword arguments equals the one of the same recipe settings."""
+    from stcmot.data.config import DataConfig
+
+    dm = PairDataModule(
+        train=f"{synth_root}/train",
+        input_size=(96, 160),
+        batch_size=3,
+        classes=list(range(1, 11)),
+        num_classes=10,
+        num_workers=0,
+        seed=317,
+    )
+    assert isinstance(dm.config, DataConfig)
+    dm.setup("fit")
+    defaults = ["data.augment.scale=[0.5,1.2]", "data.min_radius=0", "data.max_objects=200"]
+    ref = _dm(synth_root, "data.num_workers=0", *defaults)
+    assert dm.num_ids == ref.num_ids
+    a, b = dm.datasets["train"][(3, 1)], ref.datasets["train"][(3, 1)]
+    assert all(torch.equal(a["cur"][k], b["cur"][k]) for k in a["cur"])
+    with pytest.raises(StcmotError, match="input_size"):
+        PairDataModule(train="x", input_size=(100, 160))
