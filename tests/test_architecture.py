@@ -7,6 +7,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import types
 import typing
 from pathlib import Path
 
@@ -162,7 +163,7 @@ def _reach(value, tp, key: str, out: list[tuple[str, str]]) -> None:
             assert k in params, f"{key}.{k} is not an argument of {kwargs.target}"
             out.append((f"{key}.{k}", f"{kwargs.target.split(':')[-1]}.{k}"))
         return
-    if origin in (typing.Union, getattr(__import__("types"), "UnionType")):
+    if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(base) if a is not type(None)]
         sections = [a for a in args if dataclasses.is_dataclass(_unwrap(a)[0])]
         if isinstance(value, dict) and sections:
