@@ -1,10 +1,10 @@
 """What the machine can do fast: the ``auto`` values of ``trainer.precision`` and
 ``model.channels_last``.
 
-bf16 autocast is 1.6x faster per training step on a CPU with native bf16 arithmetic (AMX or
-AVX512-BF16) and 10x slower on one without (an AVX2-only CPU emulates it: 25 s instead of
-2.4 s per step of the ``synthetic`` recipe), so a recipe that should train anywhere asks for
-``auto`` instead of naming one.
+bf16 autocast is faster per training step on a CPU with native bf16 arithmetic (AMX or
+AVX512-BF16) and several times slower on one without (an AVX2-only CPU emulates it; measured
+in docs/benchmarks.md), so a recipe that should train anywhere asks for ``auto`` instead of
+naming one.
 """
 
 from __future__ import annotations
@@ -76,8 +76,8 @@ def is_mixed(precision: str) -> bool:
 
 def resolve_channels_last(model: Mapping[str, Any], trainer: Mapping[str, Any]) -> bool:
     """``model.channels_last``; ``auto``: on with 16-bit autocast (oneDNN's AMX and cuDNN's
-    tensor-core kernels prefer NHWC), off in fp32 (where NCHW was 1.14x to 1.24x faster per
-    step on an AVX2 CPU)."""
+    tensor-core kernels prefer NHWC), off in fp32 (where NCHW was faster per step on an AVX2
+    CPU; docs/benchmarks.md)."""
     value = model.get("channels_last", False)
     if value == "auto":
         with warnings.catch_warnings():

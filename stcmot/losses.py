@@ -1,7 +1,7 @@
 """STCMOT training losses: focal heatmap loss (both frames), L1 size/offset, per-class ReID
 cross-entropy, and the uncertainty weighting of detection against ReID (paper Eq. (6)).
 
-Defaults reproduce the authors' ``McMotLoss`` (official-code.md §2); ``variant: paper`` switches
+Defaults reproduce the authors' ``McMotLoss`` (``src/lib/trains/mot.py``; docs/training.md); ``variant: paper`` switches
 the weighting formula and ``classifier: single`` the ReID classifier to the paper's.
 """
 

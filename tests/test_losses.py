@@ -1,5 +1,5 @@
 """The training losses against element-wise references written from their definitions
-(official-code.md §2), the per-class heatmap weights, and their recipe check."""
+(the authors' ``McMotLoss``), the per-class heatmap weights, and their recipe check."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """From a data set's categories and raw ids to training labels: class index, identity, ignore.
 
-Follows official-code.md §3.2 where it is sound: the trained classes are configurable (the
+Follows the authors' data set code (``jde_stcmot.py``) where it is sound: the trained classes are configurable (the
 paper's 10 VisDrone classes or the 5 evaluated ones), identities are renumbered per class so
 that each class's ReID classifier has contiguous labels 0..n-1 across all sequences, and boxes
 that are not trained (ignored regions, untrained categories, heavy occlusion, GT score 0) become
@@ -118,7 +118,7 @@ def label_sequences(
 
     Identities: per (sequence, class), the sorted raw track ids are renumbered 0..n-1 and offset
     by the number of identities of that class in the sequences before it (sorted by name), so
-    ids are unique per class across the split (official-code.md §3.2).
+    ids are unique per class across the split (as the authors' ``jde_stcmot.py`` does).
 
     Args:
         sequences: the split's sequences.

@@ -109,7 +109,7 @@ class STCMOTNet(nn.Module):
         plain: Mapping[str, Tensor] | None = None,
         box_at: Tensor | None = None,
     ) -> dict[str, Tensor]:
-        """Frame t: all heads, with TEBM and TDRM applied (official detach points, §1.7).
+        """Frame t: all heads, with TEBM and TDRM applied (the authors' detach points).
 
         ``plain``: :meth:`previous_outputs` of this same ``fm`` when already computed
         (streaming), so the ReID head and the plain heatmap are not run twice.

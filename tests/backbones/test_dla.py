@@ -43,7 +43,7 @@ def test_dla34_output_is_64_channels_at_stride_4(dcn, images, dla34_dcn):
 
 def test_dla34_official_state_dict_names(dla34_dcn):
     keys = set(dla34_dcn.state_dict())
-    # official-code.md 1.8 and CenterNet's pose_dla_dcn.py naming
+    # the authors' state-dict names: CenterNet's pose_dla_dcn.py naming
     for k in [
         "base.base_layer.0.weight",
         "base.base_layer.1.running_var",
@@ -74,7 +74,7 @@ def test_dla34_official_state_dict_names(dla34_dcn):
         assert k in keys, k
     assert "dla_up.ida_0.up_1.bias" not in keys  # upsampling has no bias
     assert "dla_up.ida_2.proj_4.conv.weight" not in keys
-    # 16 DCN layers: 2 + 4 + 6 in DLAUp and 4 in the final IDAUp (official-code.md 1.1)
+    # 16 DCN layers: 2 + 4 + 6 in DLAUp and 4 in the final IDAUp (CenterNet's DLA-34 with DCN)
     dcn_layers = [k for k in keys if k.endswith("conv_offset_mask.weight")]
     assert len(dcn_layers) == 16
     assert dla34_dcn.state_dict()["ida_up.up_2.weight"].shape == (64, 1, 8, 8)  # x4: k = 8

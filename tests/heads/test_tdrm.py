@@ -1,6 +1,6 @@
 """TDRM: pick-up against the authors' two-stage top-K and per-image gather, the official
 correlation's view-without-transpose, the full official forward against a straight-line
-reference (official-code.md §1.5-1.6), the paper variant, names, init and gradient flow."""
+reference (the authors' ``Exteact_ID_feature``, ``TDRM`` and ``MAX_CSAM``), the paper variant, names, init and gradient flow."""
 
 from __future__ import annotations
 

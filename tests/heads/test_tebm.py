@@ -1,5 +1,5 @@
 """TEBM: shapes, official names and init, equivalence with straight-line references of the
-authors' operations (official-code.md §1.4) and of the paper's Eq. (1)-(3), gradients, batch 1."""
+authors' operations (their ``TEBM`` of ``STCMOT.py``) and of the paper's Eq. (1)-(3), gradients, batch 1."""
 
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ def _randomise_descriptor_norm(tebm: TEBM, seed: int = 1) -> None:
 
 
 def reference_official(tebm: TEBM, prev: torch.Tensor, cur: torch.Tensor) -> torch.Tensor:
-    """The authors' TEBM step by step (official-code.md §1.4), functional calls on tebm's weights.
+    """The authors' TEBM step by step (their ``STCMOT.py``), functional calls on tebm's weights.
 
     The BatchNorm statistics are passed as copies so that the module's own are not touched.
     """
