@@ -82,6 +82,7 @@ class STCMOTModule(L.LightningModule):
         loss: keyword arguments of :class:`~stcmot.losses.STCMOTLoss` (term weights, ...).
         channels_last: run the network on NHWC tensors (a speed option, same numbers).
         val_threshold: score threshold of the validation precision / recall / F1.
+        reid_dim: the embedding width D (default: ``net.reid.dim``).
         recipe: the resolved recipe this module was built from, if any (stored in every
             checkpoint, so that :func:`stcmot.load_model` rebuilds the network through the
             registries); :meth:`from_recipe` sets it.
@@ -98,23 +99,28 @@ class STCMOTModule(L.LightningModule):
         loss: Mapping[str, Any] | None = None,
         channels_last: bool = False,
         val_threshold: float = 0.4,
+        reid_dim: int | None = None,
         recipe: Mapping[str, Any] | None = None,
         **optim_fields: Any,
     ) -> None:
         super().__init__()
         optim = _optim_config(optim, optim_fields)
         loss = dict(loss or {})
-        dim = getattr(getattr(net, "reid", None), "dim", None)
+        dim = reid_dim if reid_dim is not None else getattr(getattr(net, "reid", None), "dim", None)
         if dim is None:
             raise StcmotError(
                 f"{type(net).__name__} has no reid head with a dim: STCMOTModule trains an "
-                "STCMOTNet (backbone, det, reid, tebm, tdrm)"
+                "STCMOTNet (backbone, det, reid, tebm, tdrm); pass reid_dim= for a ReID head "
+                "without a dim attribute"
             )
         hparams: dict[str, Any] = {"num_ids": [int(n) for n in num_ids]}
         if recipe is not None:
             hparams["recipe"] = dict(recipe)  # what load_model rebuilds the network from
         hparams.update(
-            optim=dataclasses.asdict(optim),
+            optim={
+                k: list(v) if isinstance(v, tuple) else v
+                for k, v in dataclasses.asdict(optim).items()
+            },
             loss=loss,
             channels_last=bool(channels_last),
             val_threshold=float(val_threshold),
@@ -148,6 +154,7 @@ class STCMOTModule(L.LightningModule):
             optim=instantiate(OptimConfig, recipe["optim"], "optim"),
             loss=model.loss,
             channels_last=resolve_channels_last(recipe["model"], recipe.get("trainer") or {}),
+            reid_dim=model.reid_dim,
             recipe=recipe,
         )
 
