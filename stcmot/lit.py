@@ -8,11 +8,11 @@ from typing import Any
 
 import lightning as L
 import torch
-from torchvision.ops import box_iou
 
 from stcmot._hardware import resolve_channels_last
 from stcmot.errors import StcmotError
 from stcmot.losses import STCMOTLoss
+from stcmot.metrics import MAP_DETECTIONS, DetectionF1, mean_average_precision
 from stcmot.models.network import build_network
 from stcmot.optim import OptimConfig, build_optimizer
 
@@ -34,35 +34,6 @@ def target_boxes(frame: Mapping[str, torch.Tensor], stride: int = 4) -> list[tor
         )
         out.append(torch.cat([boxes, cls[m, None].float()], 1))
     return out
-
-
-def match_counts(
-    pred_boxes,
-    pred_scores,
-    pred_classes,
-    gt: list[torch.Tensor],
-    threshold: float,
-    iou: float = 0.5,
-):
-    """(true positives, detections, ground truths) at a score threshold, greedy IoU >= ``iou`` per class."""
-    tp = n_pred = n_gt = 0
-    for boxes, scores, classes, g in zip(pred_boxes, pred_scores, pred_classes, gt, strict=True):
-        keep = scores >= threshold
-        boxes, classes = boxes[keep], classes[keep]
-        n_pred += int(keep.sum())
-        n_gt += int(g.shape[0])
-        if boxes.shape[0] == 0 or g.shape[0] == 0:
-            continue
-        ious = box_iou(boxes, g[:, :4]) * (classes[:, None] == g[None, :, 4].long())  # (P, G)
-        # greedy in score order (detections come sorted by score from the decode)
-        used = torch.zeros(g.shape[0], dtype=torch.bool, device=g.device)
-        for row in ious:  # at most top_k rows per image; validation only
-            row = row.masked_fill(used, 0)
-            j = int(row.argmax())
-            if row[j] >= iou:
-                used[j] = True
-                tp += 1
-    return tp, n_pred, n_gt
 
 
 class STCMOTModule(L.LightningModule):
@@ -131,7 +102,8 @@ class STCMOTModule(L.LightningModule):
         self.optim = optim
         self.channels_last = bool(channels_last)
         self.val_threshold = float(val_threshold)  # official high-score band 0.4
-        self._val_counts = [0, 0, 0]
+        self.val_detection = DetectionF1(threshold=self.val_threshold)
+        self.val_map = mean_average_precision()
 
     @classmethod
     def from_recipe(cls, recipe: Any, num_ids: Sequence[int], net=None) -> STCMOTModule:
@@ -209,20 +181,29 @@ class STCMOTModule(L.LightningModule):
             {f"val/{k}": v for k, v in terms.items() if k != "id"}, batch_size=b, sync_dist=True
         )
         out = self.net.decode_maps(cur_out, with_embeddings=False)
-        counts = match_counts(
-            out.boxes, out.scores, out.classes, target_boxes(batch["cur"]), self.val_threshold
+        gt = target_boxes(batch["cur"])
+        self.val_detection.update(out.boxes, out.scores, out.classes, gt)
+        n = MAP_DETECTIONS  # the decode sorts by score: the best n of each image
+        self.val_map.update(
+            [
+                {"boxes": b[:n].float(), "scores": s[:n].float(), "labels": c[:n]}
+                for b, s, c in zip(out.boxes, out.scores, out.classes, strict=True)
+            ],
+            [{"boxes": g[:, :4], "labels": g[:, 4].long()} for g in gt],
         )
-        self._val_counts = [a + c for a, c in zip(self._val_counts, counts, strict=True)]
 
     def on_validation_epoch_end(self) -> None:
-        tp, n_pred, n_gt = (torch.tensor(float(v), device=self.device) for v in self._val_counts)
-        if self.trainer.world_size > 1:
-            tp, n_pred, n_gt = (self.all_gather(v).sum() for v in (tp, n_pred, n_gt))
-        precision = tp / n_pred.clamp(min=1)
-        recall = tp / n_gt.clamp(min=1)
-        f1 = 2 * precision * recall / (precision + recall).clamp(min=1e-9)
-        self.log_dict({"val/precision": precision, "val/recall": recall, "val/f1": f1})
-        self._val_counts = [0, 0, 0]
+        scores = self.val_detection.compute()
+        self.log_dict({f"val/{k}": v for k, v in scores.items()})
+        self.val_detection.reset()
+        ap = self.val_map.compute()
+        metrics = {"val/mAP": ap["map"], "val/mAP_50": ap["map_50"]}
+        classes = ap.get("classes")
+        if classes is not None and ap["map_per_class"].numel() == classes.numel():
+            for c, value in zip(classes.reshape(-1), ap["map_per_class"].reshape(-1), strict=True):
+                metrics[f"val/AP_class{int(c)}"] = value
+        self.log_dict({k: v.float() for k, v in metrics.items()})
+        self.val_map.reset()
 
     def configure_optimizers(self):
         groups = [{"params": self.net.parameters()}, {"params": self.loss.parameters()}]

@@ -44,6 +44,15 @@ def trained(tmp_path_factory):
     return tmp, tmp / "runs" / "fit" / "synthetic"
 
 
+def test_validation_logs_torchmetrics_detection_scores(trained):
+    _, run = trained
+    rows = list(csv.DictReader(open(run / "logs" / "version_0" / "metrics.csv")))
+    val = [r for r in rows if r.get("val/f1")]
+    assert val and all(0.0 <= float(val[-1][k]) <= 1.0 for k in ("val/f1", "val/precision"))
+    # mAP by torchmetrics (-1 where the split has no box of a class, as pycocotools reports)
+    assert -1.0 <= float(val[-1]["val/mAP_50"]) <= 1.0 and "val/mAP" in val[-1]
+
+
 def test_fit_writes_a_complete_run_folder(trained):
     _, run = trained
     assert (run / "config.yaml").is_file() and (run / "checkpoints" / "last.ckpt").is_file()
