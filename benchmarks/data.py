@@ -21,7 +21,7 @@ Tables:
 - pairs/s of ``dataset[i]`` end to end, training (augmentation) and validation (letterbox only),
   and the split over its stages (decode, augmentation, targets, tensor layout), each stage
   timed on the same items;
-- the same with frames decoded at a reduced size (``stcmot.data._images.read_image(path,
+- the same with frames decoded at a reduced size (``stcmot.data.io.read_image(path,
   reduce=r)``, libjpeg's DCT scaling) wherever that loses no detail: ``r`` is the largest of
   1, 2, 4, 8 that divides the frame size and keeps every original pixel at most one decoded
   pixel wide after the letterbox and the pair's drawn zoom (``decode_reduction``). The random
@@ -257,7 +257,7 @@ def main(argv=None) -> None:
         for train in (True, False):
             ds = build_dataset(args.recipe, split, args.input_size, train)
             items = [i % len(ds) for i in range(args.items)]
-            from stcmot.data._images import read_image_size
+            from stcmot.data.io import read_image_size
 
             w0, h0 = read_image_size(ds.sequences[0].sequence.frame_path(1))
             kind = "train" if train else "val"

@@ -19,11 +19,11 @@ from typing import Any
 
 import numpy as np
 
+from stcmot.data.io import IMAGE_SUFFIXES
 from stcmot.detections import Detections
 from stcmot.errors import DataError, StcmotError
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg")
-IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".bmp", ".tif", ".tiff", ".webp")
 
 
 @dataclass
@@ -50,7 +50,7 @@ def _image_folder(folder: Path) -> Source:
     )
     if not files:
         raise DataError("no images in folder", file=folder)
-    from stcmot.data._images import read_image, read_image_size
+    from stcmot.data.io import read_image, read_image_size
     from stcmot.data.sequence import check_frame_size
 
     size = read_image_size(files[0])  # the first frame's header: a bad one fails before any work
@@ -121,7 +121,7 @@ def model_sources(source: str | os.PathLike) -> list[Source]:
 
 def _read_det_file(path: Path) -> tuple[dict[int, np.ndarray], int]:
     """MOTChallenge ``det.txt`` (``frame,-1,x,y,w,h,score[,class...]``) to per-frame (n, 6) rows."""
-    from stcmot.data._parse import read_table
+    from stcmot.data.io import read_table
 
     cols = ["frame", "id", "x", "y", "w", "h", "score", "class", "c9", "c10"]
     table = read_table(path, cols, min_columns=7)

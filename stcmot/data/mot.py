@@ -9,14 +9,16 @@ from pathlib import Path
 import numpy as np
 
 from stcmot.data import DATASETS
-from stcmot.data._images import IMAGE_EXTENSIONS, list_frames, read_image_size
-from stcmot.data._parse import (
+from stcmot.data.io import (
+    IMAGE_SUFFIXES,
     Table,
     check_boxes,
     check_frame_range,
     check_integer,
     check_unique,
+    list_frames,
     max_frame,
+    read_image_size,
     read_table,
     select_sequences,
     to_annotations,
@@ -172,8 +174,8 @@ def _read_one(folder: Path, require_images: bool) -> Sequence:
             raise DataError(f"sequence {name}: annotation file has no image folder", file=img_dir)
         if not gt_path.is_file():
             raise DataError(f"sequence {name}: images without annotation file", file=gt_path)
-        exts = (info.im_ext,) if info.im_ext else IMAGE_EXTENSIONS
-        frames = list_frames(img_dir, sequence=name, extensions=exts)
+        exts = (info.im_ext,) if info.im_ext else IMAGE_SUFFIXES
+        frames = list_frames(img_dir, sequence=name, suffixes=exts)
         if info.seq_length is not None and info.seq_length != len(frames):
             raise DataError(
                 f"sequence {name}: seqLength is {info.seq_length} but {img_dir} has "

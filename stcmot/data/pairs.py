@@ -154,7 +154,7 @@ class FramePairDataset(Dataset):
         size = ls.sequence.image_size
         if not self.reduced_decode or size is None:
             return 1
-        from stcmot.data._images import decode_reduction
+        from stcmot.data.io import decode_reduction
 
         h, w = self.input_size
         lb = letterbox_matrix(tuple(size), (w, h))  # original -> input pixels

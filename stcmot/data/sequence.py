@@ -169,7 +169,7 @@ class Sequence:
             DataError: the file is missing, empty, truncated or not an image, or its size is
                 not ``image_size`` (the first frame's): a sequence has one frame size.
         """
-        from stcmot.data._images import read_image
+        from stcmot.data.io import read_image
 
         path = self.frame_path(frame)
         image = read_image(path, reduce=reduce)

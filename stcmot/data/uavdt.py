@@ -7,15 +7,16 @@ from pathlib import Path
 import numpy as np
 
 from stcmot.data import DATASETS
-from stcmot.data._images import list_frames, read_image_size
-from stcmot.data._parse import (
+from stcmot.data.io import (
     Table,
     check_allowed,
     check_boxes,
     check_frame_range,
     check_integer,
     check_unique,
+    list_frames,
     max_frame,
+    read_image_size,
     read_table,
     select_sequences,
     to_annotations,

@@ -55,7 +55,6 @@ _STREAMS = {
     "motmetrics": motmetrics_streams,
 }
 MISSING = ("empty", "error")
-_IMAGE_EXTENSIONS = (".jpg", ".jpeg", ".png", ".bmp")
 
 
 @dataclass(frozen=True)
@@ -167,11 +166,11 @@ def _score_motmetrics(stream: Stream) -> Metrics:
 
 
 def _first_image_size(folder: Path) -> tuple[int, int] | None:
-    from stcmot.data._images import read_image_size
+    from stcmot.data.io import IMAGE_SUFFIXES, read_image_size
 
     if not folder.is_dir():
         return None
-    images = sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_EXTENSIONS)
+    images = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     return read_image_size(images[0]) if images else None
 
 

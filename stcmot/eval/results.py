@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from stcmot._io import atomic_write
-from stcmot.data._parse import read_table
+from stcmot.data.io import read_table
 from stcmot.errors import DataError, StcmotError
 
 __all__ = ["FORMATS", "Results", "read_results", "write_results", "check_no_duplicates"]

@@ -12,8 +12,8 @@ import pytest
 
 import stcmot.data.formats  # noqa: F401  (registers the built-in readers)
 from stcmot.data import DATASETS, Annotations, load_sequences
-from stcmot.data._images import list_frames, read_image_size
 from stcmot.data.formats import detect_format
+from stcmot.data.io import list_frames, read_image_size
 from stcmot.data.writers import write_visdrone
 from stcmot.errors import DataError, RegistryError
 
@@ -489,6 +489,24 @@ def test_list_frames_rules(tmp_path):
     jpeg(zero / "0000000.jpg")
     with pytest.raises(DataError, match="numbered from 1"):
         list_frames(zero, sequence="z")
+
+
+def test_one_image_suffix_list_for_readers_track_and_eval(tmp_path):
+    """Readers, ``stcmot track`` and ``stcmot eval`` accept the same frame files."""
+    import stcmot.eval
+    import stcmot.track
+    from stcmot.data.io import IMAGE_SUFFIXES
+
+    assert stcmot.track.IMAGE_SUFFIXES is IMAGE_SUFFIXES
+    assert not hasattr(stcmot.eval, "_IMAGE_EXTENSIONS")
+    folder = tmp_path / "seq"
+    folder.mkdir()
+    for f, ext in enumerate((".tif", ".webp", ".TIFF"), start=1):
+        assert cv2.imwrite(str(folder / f"{f:07d}{ext.lower()}"), np.zeros((H, W, 3), np.uint8))
+        (folder / f"{f:07d}{ext.lower()}").rename(folder / f"{f:07d}{ext}")
+    got = list_frames(folder, sequence="s")
+    assert [p.name for p in got] == ["0000001.tif", "0000002.webp", "0000003.TIFF"]
+    assert read_image_size(got[1]) == (W, H)
 
 
 # -- real UAVDT ground truth ------------------------------------------------------------------

@@ -33,7 +33,7 @@ from hypothesis.extra import numpy as hnp
 from stcmot.data import mot as mot_format
 from stcmot.data import uavdt as uavdt_format
 from stcmot.data import visdrone as visdrone_format
-from stcmot.data._parse import read_table
+from stcmot.data.io import read_table
 from stcmot.data.sequence import Annotations
 from stcmot.data.writers import write_visdrone
 from stcmot.detections import Detections

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from stcmot import load_sequences
-from stcmot.data._images import read_image
+from stcmot.data.io import read_image
 from stcmot.data.synth import SynthConfig, synthesize
 from stcmot.errors import DataError
 from stcmot.eval.results import read_results

@@ -1,4 +1,4 @@
-"""Bulk table parsing and the vectorized validation rules (stcmot/data/_parse.py)."""
+"""Bulk table parsing and the vectorized validation rules (stcmot/data/io.py, tables)."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from stcmot.data._parse import (
+from stcmot.data.io import (
     check_allowed,
     check_boxes,
     check_frame_range,

@@ -1,4 +1,4 @@
-"""Reduced-size decoding (``stcmot.data._images.read_image(path, reduce=r)``): the decoded frame,
+"""Reduced-size decoding (``stcmot.data.io.read_image(path, reduce=r)``): the decoded frame,
 the lossless-reduction rule, and that boxes and training targets come out unchanged when the
 boxes are divided by r."""
 
@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from stcmot.data._images import decode_reduction, read_image
+from stcmot.data.io import decode_reduction, read_image
 from stcmot.data.targets import build_targets
 from stcmot.data.transforms import AugmentConfig, AugmentParams, augment_frame, sample_params
 from stcmot.errors import DataError
