@@ -8,171 +8,21 @@ sequences that are done.
 
 from __future__ import annotations
 
-import os
-import re
 import sys
 import time
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from stcmot.data.io import IMAGE_SUFFIXES
+from stcmot.data.sources import (  # noqa: F401  (the sources `stcmot track` resolves)
+    Source,
+    detection_sources,
+    model_sources,
+)
 from stcmot.detections import Detections
 from stcmot.errors import DataError, StcmotError
-
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg")
-
-
-@dataclass
-class Source:
-    """One sequence to track: a name, its frame count and a way to read frame ``f`` (1-based)."""
-
-    name: str
-    num_frames: int
-    frames: Any = None  # callable f -> BGR image, or an iterator for videos
-    detections: dict[int, np.ndarray] = field(default_factory=dict)  # f -> (n, 6) rows
-    path: Path | None = None  # the video file, image folder or detection file
-
-
-# -- sources -----------------------------------------------------------------------------------
-def _natural_key(path: Path) -> list:
-    """``frame2.jpg`` before ``frame10.jpg``: digit runs compare as numbers."""
-    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
-
-
-def _image_folder(folder: Path) -> Source:
-    files = sorted(
-        (p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()),
-        key=_natural_key,
-    )
-    if not files:
-        raise DataError("no images in folder", file=folder)
-    from stcmot.data.io import read_image, read_image_size
-    from stcmot.data.sequence import check_frame_size
-
-    size = read_image_size(files[0])  # the first frame's header: a bad one fails before any work
-
-    def frame(f: int) -> np.ndarray:
-        image = read_image(files[f - 1])
-        check_frame_size(image, size, files[f - 1], folder.name)
-        return image
-
-    return Source(folder.name, len(files), frame, path=folder)
-
-
-def _video(path: Path) -> Source:
-    # FFmpeg's own log lines ("moov atom not found") would come on top of our one-line error;
-    # read once, when OpenCV first starts FFmpeg. OPENCV_FFMPEG_LOGLEVEL=24 shows its warnings.
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise DataError("cannot open video (unreadable or unsupported codec)", file=path)
-    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-    decodable = cap.read()[0]  # the first frame, so that a broken stream fails before any work
-    cap.release()
-
-    def frames() -> Iterator[np.ndarray]:
-        cap = cv2.VideoCapture(str(path))
-        try:
-            while True:
-                ok, img = cap.read()
-                if not ok:
-                    return
-                yield img
-        finally:
-            cap.release()
-
-    if count <= 0:
-        # containers without a frame count: count by reading once
-        count = sum(1 for _ in frames())
-    if count == 0:
-        raise DataError("video has no frames", file=path)
-    if not decodable:
-        raise DataError("video has no decodable frames", file=path)
-    # The count is a header estimate (variable frame rate, edit lists): tracking reads until
-    # the decoder stops, and the time stamps are never used (frame rate is only metadata).
-    return Source(path.stem, count, frames, path=path)
-
-
-def model_sources(source: str | os.PathLike) -> list[Source]:
-    """Sequences from a video file, an image folder or a data set root (format detected)."""
-    path = Path(source)
-    if not path.exists():
-        raise StcmotError("source not found", file=path)
-    if path.is_file():
-        if path.suffix.lower() not in VIDEO_SUFFIXES:
-            raise StcmotError(
-                f"not a video file (expected one of {', '.join(VIDEO_SUFFIXES)})", file=path
-            )
-        return [_video(path)]
-    if any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir()):
-        return [_image_folder(path)]
-    from stcmot.data import load_sequences
-
-    return [
-        Source(seq.name, seq.num_frames, seq.read_frame, path=path) for seq in load_sequences(path)
-    ]
-
-
-def _read_det_file(path: Path) -> tuple[dict[int, np.ndarray], int]:
-    """MOTChallenge ``det.txt`` (``frame,-1,x,y,w,h,score[,class...]``) to per-frame (n, 6) rows."""
-    from stcmot.data.io import read_table
-
-    cols = ["frame", "id", "x", "y", "w", "h", "score", "class", "c9", "c10"]
-    table = read_table(path, cols, min_columns=7)
-    v = table.values  # (N, C)
-    if len(v) == 0:
-        return {}, 0
-    if not np.isfinite(v[:, :7]).all():
-        bad = int(np.nonzero(~np.isfinite(v[:, :7]).all(1))[0][0])
-        raise DataError("non-finite value", file=path, line=int(table.lines[bad]))
-    frames = v[:, 0].astype(np.int64)
-    if (frames < 1).any():
-        bad = int(np.nonzero(frames < 1)[0][0])
-        raise DataError(
-            "frame numbers start at 1", file=path, line=int(table.lines[bad]), field="frame"
-        )
-    # class in column 8 when present and not -1 (MOT det files write -1 there)
-    cls = v[:, 7] if v.shape[1] > 7 else np.full(len(v), -1.0)
-    cls = np.where(np.isfinite(cls) & (cls >= 0), cls, 0)
-    rows = np.stack([v[:, 2], v[:, 3], v[:, 2] + v[:, 4], v[:, 3] + v[:, 5], v[:, 6], cls], axis=1)
-    order = np.argsort(frames, kind="stable")
-    frames, rows = frames[order], rows[order]
-    uniq, starts = np.unique(frames, return_index=True)
-    ends = np.append(starts[1:], len(frames))
-    return {int(f): rows[a:b] for f, a, b in zip(uniq, starts, ends, strict=True)}, int(
-        frames.max()
-    )
-
-
-def detection_sources(detections: str | os.PathLike) -> list[Source]:
-    """Sequences from a ``det.txt`` file, a folder of ``<seq>.txt`` files, or a MOT layout."""
-    path = Path(detections)
-    if not path.exists():
-        raise StcmotError("detections not found", file=path)
-    if path.is_file():
-        files = [(path.parent.parent.name if path.name == "det.txt" else path.stem, path)]
-    else:
-        files = [(p.stem, p) for p in sorted(path.glob("*.txt"))]
-        files += [(p.parent.parent.name, p) for p in sorted(path.glob("*/det/det.txt"))]
-    if not files:
-        raise StcmotError("no detection files (<seq>.txt or <seq>/det/det.txt)", file=path)
-    out = []
-    for name, file in files:
-        dets, last = _read_det_file(file)
-        seqinfo = file.parent.parent / "seqinfo.ini"
-        if seqinfo.is_file():
-            from stcmot.data.mot import read_seqinfo
-
-            info = read_seqinfo(seqinfo)
-            last = max(last, int(info.seq_length or 0))
-        out.append(Source(name, last, None, dets, path=file))
-    return out
 
 
 # -- the tracking loop -------------------------------------------------------------------------

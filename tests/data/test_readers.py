@@ -493,11 +493,11 @@ def test_list_frames_rules(tmp_path):
 
 def test_one_image_suffix_list_for_readers_track_and_eval(tmp_path):
     """Readers, ``stcmot track`` and ``stcmot eval`` accept the same frame files."""
+    import stcmot.data.sources
     import stcmot.eval
-    import stcmot.track
     from stcmot.data.io import IMAGE_SUFFIXES
 
-    assert stcmot.track.IMAGE_SUFFIXES is IMAGE_SUFFIXES
+    assert stcmot.data.sources.IMAGE_SUFFIXES is IMAGE_SUFFIXES
     assert not hasattr(stcmot.eval, "_IMAGE_EXTENSIONS")
     folder = tmp_path / "seq"
     folder.mkdir()

@@ -132,7 +132,7 @@ def test_plain_image_folder_is_read_in_number_order(tmp_path, tiny_ckpt, capsys)
     folder.mkdir()
     for f in range(1, 12):
         cv2.imwrite(str(folder / f"frame{f}.png"), np.full((64, 96, 3), f * 20, np.uint8))
-    from stcmot.track import model_sources
+    from stcmot.data.sources import model_sources
 
     (src,) = model_sources(folder)
     assert [int(src.frames(f)[0, 0, 0]) for f in range(1, 12)] == [f * 20 for f in range(1, 12)]

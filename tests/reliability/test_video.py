@@ -11,8 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
+from stcmot.data.sources import model_sources
 from stcmot.errors import DataError
-from stcmot.track import model_sources
 
 from ._helpers import cli, cli_subprocess, nothing_left, user_error
 
