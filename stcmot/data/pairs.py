@@ -16,6 +16,7 @@ from torch.utils.data import Dataset
 from torch.utils.data.distributed import DistributedSampler
 
 from stcmot.data.labels import LabelledSequence
+from stcmot.data.letterbox import letterbox_matrix, to_tensor_layout
 from stcmot.data.samplers import PairSampler
 from stcmot.data.targets import FrameTargets, build_targets
 from stcmot.data.transforms import (
@@ -23,11 +24,9 @@ from stcmot.data.transforms import (
     AugmentedFrame,
     AugmentParams,
     augment_frame,
-    letterbox_matrix,
     output_size,
     random_matrix,
     sample_pair_params,
-    to_tensor_layout,
 )
 from stcmot.errors import DataError
 

@@ -1,8 +1,8 @@
-"""Letterbox and pair-consistent training augmentation of frames t-1 and t (numpy + OpenCV).
+"""Pair-consistent training augmentation of frames t-1 and t (numpy + OpenCV).
 
-Geometry is one 2x3 matrix per frame (letterbox, random affine and flip composed) applied with
-a single ``cv2.warpAffine`` from the original image to the network input size; boxes go through
-the same matrix. See ``docs/augmentation.md`` for the pipeline and how it differs from the
+Geometry is one 2x3 matrix per frame (the letterbox of :mod:`stcmot.data.letterbox`, random
+affine and flip composed) applied with a single ``cv2.warpAffine`` from the original image to
+the network input size; boxes go through the same matrix. See ``docs/augmentation.md`` for the pipeline and how it differs from the
 official code.
 """
 
@@ -14,85 +14,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-# Padding grey. Official: 127.5, which OpenCV rounds to 128 in uint8 images.
-BORDER_VALUE = 128
-
-
-# --------------------------------------------------------------------------------------------
-# Letterbox
-# --------------------------------------------------------------------------------------------
-
-
-def letterbox_matrix(src_size: tuple[int, int], dst_size: tuple[int, int]) -> np.ndarray:
-    """The matrix that fits an image into ``dst_size`` keeping its aspect ratio.
-
-    The image is scaled by ``ratio = min(dst_w / src_w, dst_h / src_h)`` to
-    ``round(src * ratio)`` pixels and centred; the padding is split as evenly as whole pixels
-    allow (left/top get the smaller half when the total is odd), so the image content covers
-    whole pixel columns and rows. The two axes are scaled by ``new_w / src_w`` and
-    ``new_h / src_h``, which differ from ``ratio`` by less than half a pixel over the image.
-
-    Args:
-        src_size: ``(width, height)`` of the original image in pixels.
-        dst_size: ``(width, height)`` of the network input in pixels.
-
-    Returns:
-        (2, 3) float64 matrix mapping original pixel coordinates (box corners, pixel edges at
-        integers) to input pixel coordinates: ``[x', y'] = A @ [x, y, 1]``.
-
-    Raises:
-        ValueError: a size is not positive.
-    """
-    sw, sh = (int(v) for v in src_size)
-    dw, dh = (int(v) for v in dst_size)
-    if min(sw, sh, dw, dh) <= 0:
-        raise ValueError(f"sizes must be positive, got src {src_size} and dst {dst_size}")
-    new_w, new_h = _letterbox_content_size((sw, sh), (dw, dh))
-    left = (dw - new_w) // 2
-    top = (dh - new_h) // 2
-    return np.array([[new_w / sw, 0.0, left], [0.0, new_h / sh, top]], dtype=np.float64)
-
-
-def _letterbox_content_size(
-    src_size: tuple[int, int], dst_size: tuple[int, int]
-) -> tuple[int, int]:
-    """``(new_w, new_h)``: the size of the resized image inside the letterbox."""
-    sw, sh = src_size
-    dw, dh = dst_size
-    ratio = min(dw / sw, dh / sh)
-    return min(dw, max(1, round(sw * ratio))), min(dh, max(1, round(sh * ratio)))
-
-
-def letterbox(image: np.ndarray, input_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """Letterbox an image the way the official loaders do: area resize, then grey padding.
-
-    Args:
-        image: (H, W, 3) uint8 BGR.
-        input_size: ``(h, w)`` of the network input in pixels.
-
-    Returns:
-        ``(letterboxed, matrix)``: (h, w, 3) uint8 BGR and the (2, 3) float64 matrix of
-        :func:`letterbox_matrix` (original pixels -> input pixels).
-    """
-    _check_image(image)
-    h, w = (int(v) for v in input_size)
-    src_h, src_w = image.shape[:2]
-    matrix = letterbox_matrix((src_w, src_h), (w, h))
-    new_w, new_h = _letterbox_content_size((src_w, src_h), (w, h))
-    if (new_w, new_h) != (src_w, src_h):
-        image = cv2.resize(image, (new_w, new_h), interpolation=cv2.INTER_AREA)
-    left, top = int(matrix[0, 2]), int(matrix[1, 2])
-    out = cv2.copyMakeBorder(
-        image,
-        top,
-        h - new_h - top,
-        left,
-        w - new_w - left,
-        cv2.BORDER_CONSTANT,
-        value=(BORDER_VALUE,) * 3,
-    )
-    return out, matrix
-
+from stcmot.data.letterbox import (
+    BORDER_VALUE,
+    check_image,
+    letterbox,
+    letterbox_content_size,
+    letterbox_matrix,
+)
 
 # --------------------------------------------------------------------------------------------
 # Configuration and random draws
@@ -394,7 +322,7 @@ def augment_frame(
         The :class:`AugmentedFrame`.
     """
     config = AugmentConfig() if config is None else config
-    _check_image(image)
+    check_image(image)
     boxes = _as_boxes(boxes, "boxes")
     ignore = _as_boxes(np.zeros((0, 4)) if ignore is None else ignore, "ignore")
     h, w = (int(v) for v in input_size)
@@ -423,7 +351,7 @@ def augment_frame(
         )
         src, src_matrix = image, matrix
         if config.antialias and (lb[0, 0] < 1.0 or lb[1, 1] < 1.0):
-            new_w, new_h = _letterbox_content_size((src_w, src_h), (w, h))
+            new_w, new_h = letterbox_content_size((src_w, src_h), (w, h))
             src = cv2.resize(image, (new_w, new_h), interpolation=cv2.INTER_AREA)
             src_matrix = matrix @ np.diag([src_w / new_w, src_h / new_h, 1.0])  # resized -> input
         out = cv2.warpAffine(
@@ -474,13 +402,6 @@ def hsv_jitter(image: np.ndarray, saturation: float, value: float) -> np.ndarray
     hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
     cv2.LUT(hsv, lut, dst=hsv)
     return cv2.cvtColor(hsv, cv2.COLOR_HSV2BGR)
-
-
-def to_tensor_layout(image: np.ndarray) -> np.ndarray:
-    """BGR uint8 (h, w, 3) -> RGB float32 (3, h, w) in [0, 1] (official: /255, no mean/std)."""
-    _check_image(image)
-    chw = np.ascontiguousarray(image[:, :, ::-1].transpose(2, 0, 1), dtype=np.float32)  # (3, h, w)
-    return np.divide(chw, 255.0, out=chw)
 
 
 def transform_boxes(boxes: np.ndarray, matrix: np.ndarray) -> np.ndarray:
@@ -555,21 +476,6 @@ def _pixel_centre_matrix(matrix: np.ndarray) -> np.ndarray:
     return out
 
 
-def _check_image(image: np.ndarray) -> None:
-    if (
-        not isinstance(image, np.ndarray)
-        or image.dtype != np.uint8
-        or image.ndim != 3
-        or image.shape[2] != 3
-    ):
-        desc = (
-            f"{image.dtype} {image.shape}"
-            if isinstance(image, np.ndarray)
-            else type(image).__name__
-        )
-        raise ValueError(f"expected an (H, W, 3) uint8 BGR image, got {desc}")
-
-
 def _as_boxes(boxes, name: str) -> np.ndarray:
     arr = np.asarray(boxes, dtype=np.float64)
     if arr.size == 0:
@@ -580,7 +486,6 @@ def _as_boxes(boxes, name: str) -> np.ndarray:
 
 
 __all__ = [
-    "BORDER_VALUE",
     "AugmentConfig",
     "AugmentParams",
     "AugmentedFrame",
@@ -588,10 +493,7 @@ __all__ = [
     "augment_frame",
     "augment_pair",
     "hsv_jitter",
-    "letterbox",
-    "letterbox_matrix",
     "random_matrix",
     "sample_params",
-    "to_tensor_layout",
     "transform_boxes",
 ]

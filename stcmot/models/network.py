@@ -175,7 +175,7 @@ class STCMOTNet(nn.Module):
             classes and L2-normalised embeddings. The first frame after :meth:`reset` uses
             itself as its previous frame (the official behaviour).
         """
-        from stcmot.data.transforms import letterbox, to_tensor_layout
+        from stcmot.data.letterbox import letterbox, to_tensor_layout
 
         if not (
             isinstance(image, np.ndarray)

@@ -1,4 +1,4 @@
-"""Tests of stcmot.data.transforms: letterbox, pair-consistent augmentation, HSV, layout."""
+"""Tests of stcmot.data.transforms: pair-consistent augmentation, HSV, crop windows."""
 
 from __future__ import annotations
 
@@ -8,18 +8,15 @@ import cv2
 import numpy as np
 import pytest
 
+from stcmot.data.letterbox import BORDER_VALUE, letterbox, letterbox_matrix
 from stcmot.data.transforms import (
-    BORDER_VALUE,
     AugmentConfig,
     AugmentParams,
     augment_frame,
     augment_pair,
     check_crop,
     hsv_jitter,
-    letterbox,
-    letterbox_matrix,
     output_size,
-    to_tensor_layout,
     transform_boxes,
 )
 
@@ -53,35 +50,8 @@ def white_rect_image(w=1920, h=1080, box=(600, 300, 1000, 700)):
 
 
 # ---------------------------------------------------------------------------------------------
-# letterbox
+# augmentation off: the letterbox only
 # ---------------------------------------------------------------------------------------------
-
-
-def test_letterbox_matrix_wide_image():
-    # 1920x1080 into 1088x608: ratio = min(1088/1920, 608/1080) = 0.56296 -> 1081 x 608,
-    # 7 px of padding split 3 left / 4 right.
-    m = letterbox_matrix((1920, 1080), (1088, 608))
-    assert m.shape == (2, 3) and m.dtype == np.float64
-    np.testing.assert_allclose(
-        apply(m, [[0, 0], [1920, 1080], [1920, 0]]), [[3, 0], [1084, 608], [1084, 0]]
-    )
-
-
-def test_letterbox_matrix_tall_image():
-    # 1080x1920 into 1088x608: ratio = 608/1920 -> 342 x 608, 746 px padding split 373 / 373.
-    m = letterbox_matrix((1080, 1920), (1088, 608))
-    np.testing.assert_allclose(apply(m, [[0, 0], [1080, 1920]]), [[373, 0], [715, 608]])
-    with pytest.raises(ValueError):
-        letterbox_matrix((0, 10), (1088, 608))
-
-
-def test_letterbox_image_pads_grey_and_keeps_content():
-    img = np.full((1920, 1080, 3), 255, np.uint8)  # tall, all white
-    out, m = letterbox(img, INPUT)
-    assert out.shape == (608, 1088, 3) and out.dtype == np.uint8
-    assert (out[:, :373] == BORDER_VALUE).all() and (out[:, 715:] == BORDER_VALUE).all()
-    assert (out[:, 373:715] == 255).all()
-    np.testing.assert_array_equal(m, letterbox_matrix((1080, 1920), (1088, 608)))
 
 
 def test_disabled_config_is_letterbox_only():
@@ -298,17 +268,6 @@ def test_value_jitter_keeps_padding_grey():
         )
         assert abs(int(frame.image[0, 0, 0]) - BORDER_VALUE) <= 1
         assert frame.image[304, 544, 0] == min(255, int(200 * value))
-
-
-def test_to_tensor_layout_rgb_unit_range():
-    img = np.zeros((4, 6, 3), np.uint8)
-    img[..., 0] = 255  # blue in BGR
-    img[..., 2] = 51  # red
-    t = to_tensor_layout(img)
-    assert t.shape == (3, 4, 6) and t.dtype == np.float32 and t.flags.c_contiguous
-    np.testing.assert_allclose(t[0], 0.2)  # R
-    np.testing.assert_allclose(t[1], 0.0)
-    np.testing.assert_allclose(t[2], 1.0)  # B
 
 
 # ---------------------------------------------------------------------------------------------

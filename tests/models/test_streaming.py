@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from stcmot import build_model
-from stcmot.data.transforms import letterbox, to_tensor_layout
+from stcmot.data.letterbox import letterbox, to_tensor_layout
 from stcmot.models.decode import decode
 
 
