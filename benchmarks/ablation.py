@@ -188,7 +188,7 @@ def _synth_base(recipe_cfg) -> dict:
 
 
 def _ensure_test_sets(root: Path, tests, synth_base: dict) -> dict[str, Path]:
-    from stcmot.data.synth import SynthConfig, ensure_synthesized
+    from stcmot.synth import SynthConfig, ensure_synthesized
 
     paths = {}
     for t in tests:

@@ -58,7 +58,7 @@ def parse_frame_sizes(text: str) -> list[tuple[int, int]]:
 
 # -- data ------------------------------------------------------------------------------------
 def synth_split(root: Path, size: tuple[int, int], frames: int, seed: int) -> Path:
-    from stcmot.data.synth import SynthConfig, synthesize
+    from stcmot.synth import SynthConfig, synthesize
 
     out = root / f"synth_{size[0]}x{size[1]}"
     if not out.exists():

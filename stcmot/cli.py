@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
         "synth", help="write a synthetic UAV data set (JPEG frames + VisDrone annotations)"
     )
     _add_common(p)
-    from stcmot.data import synth
+    from stcmot import synth
 
     synth.add_cli_arguments(p)
 
@@ -267,7 +267,7 @@ def cmd_export(args) -> int:
 
 
 def cmd_synth(args) -> int:
-    from stcmot.data import synth
+    from stcmot import synth
 
     return synth.run_cli(args)
 

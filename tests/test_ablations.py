@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from stcmot.config import load_recipe
-from stcmot.data.synth import SynthConfig, synthesize
 from stcmot.models import load_model
+from stcmot.synth import SynthConfig, synthesize
 from stcmot.train import fit
 
 TABLE_II = {

@@ -9,8 +9,8 @@ import pytest
 
 from stcmot import load_sequences
 from stcmot.cli import main
-from stcmot.data.synth import SynthConfig, synthesize
 from stcmot.eval.results import read_results
+from stcmot.synth import SynthConfig, synthesize
 
 
 @pytest.fixture(scope="module")

@@ -56,7 +56,7 @@ class PairDataModule(L.LightningDataModule):
         synth = self.cfg.get("synth")
         if not synth:
             return
-        from stcmot.data.synth import SynthConfig, ensure_synthesized
+        from stcmot.synth import SynthConfig, ensure_synthesized
 
         base = dict(synth)
         if "size" in base:

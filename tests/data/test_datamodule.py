@@ -8,7 +8,7 @@ import torch
 
 from stcmot import load_recipe, load_sequences
 from stcmot.data.datamodule import PairDataModule
-from stcmot.data.synth import SynthConfig, synthesize
+from stcmot.synth import SynthConfig, synthesize
 
 
 @pytest.fixture(scope="module")

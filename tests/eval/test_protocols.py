@@ -404,7 +404,7 @@ def test_visdrone_gt_as_results_on_synthetic_split(tmp_path):
     copied as results (category 0 rows, with their repeated id 0, included) scores 100 in
     every class, because boxes in the ignore mask are removed from both sides."""
     from stcmot.data import load_sequences
-    from stcmot.data.synth import SynthConfig, synthesize
+    from stcmot.synth import SynthConfig, synthesize
 
     root = tmp_path / "split"
     synthesize(

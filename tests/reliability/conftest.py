@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from stcmot.data.synth import SynthConfig, synthesize
+from stcmot.synth import SynthConfig, synthesize
 
 SEQ = "synth_0000"
 # the network of the tiny checkpoint: the synthetic recipe with the smallest parts

@@ -14,7 +14,7 @@ import torch
 from torch import nn
 
 from stcmot import HEADS
-from stcmot.data.synth import SynthConfig, synthesize
+from stcmot.synth import SynthConfig, synthesize
 
 EPOCHS = 3
 STEPS = 40  # per epoch: 80 pairs, batch 2

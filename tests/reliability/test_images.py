@@ -9,9 +9,9 @@ import pytest
 
 from stcmot import load_sequences
 from stcmot.data.io import read_image
-from stcmot.data.synth import SynthConfig, synthesize
 from stcmot.errors import DataError
 from stcmot.eval.results import read_results
+from stcmot.synth import SynthConfig, synthesize
 
 from ._helpers import cli, nothing_left, user_error
 from .conftest import SEQ

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from stcmot.data.synth.scene import CAR_COLOR_P, CAR_COLORS, World, fill
+from stcmot.synth.scene import CAR_COLOR_P, CAR_COLORS, World, fill
 
 # VisDrone categories.
 PEDESTRIAN, PEOPLE, BICYCLE, CAR, VAN, TRUCK, TRICYCLE, AWNING_TRICYCLE, BUS, MOTOR = range(1, 11)

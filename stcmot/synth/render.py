@@ -8,8 +8,8 @@ import cv2
 import numpy as np
 
 from stcmot.data.sequence import Annotations
-from stcmot.data.synth.actors import Actors, draw_actor, draw_headlight_cone, make_actors
-from stcmot.data.synth.scene import Camera, World, build_world, camera_path, lamp_light, to_night
+from stcmot.synth.actors import Actors, draw_actor, draw_headlight_cone, make_actors
+from stcmot.synth.scene import Camera, World, build_world, camera_path, lamp_light, to_night
 
 MIN_SIZE = 2  # px: rounded boxes narrower or lower than this are dropped
 _SIGNS = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], np.float64)  # (4, 2) rectangle corners

@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from stcmot.data.synth import SynthConfig, add_cli_arguments, generate_sequence, run_cli, synthesize
-from stcmot.data.synth.render import MIN_SIZE
 from stcmot.errors import StcmotError
+from stcmot.synth import SynthConfig, add_cli_arguments, generate_sequence, run_cli, synthesize
+from stcmot.synth.render import MIN_SIZE
 
 SMALL = SynthConfig(sequences=2, frames=8, size=(256, 160), seed=3)
 
@@ -194,7 +194,7 @@ def test_objects_are_drawn(tmp_path):
 
 
 def test_failed_run_leaves_no_sequence(tmp_path, monkeypatch):
-    from stcmot.data.synth import render
+    from stcmot.synth import render
 
     calls = {"n": 0}
     original = render.SynthSequence.render
@@ -310,8 +310,8 @@ def test_night_share_over_a_prefix():
 
 
 def test_ensure_synthesized_is_a_cache_keyed_on_the_config(tmp_path):
-    from stcmot.data.synth import ensure_synthesized
     from stcmot.errors import DataWarning
+    from stcmot.synth import ensure_synthesized
 
     root = tmp_path / "train"
     tiny = SynthConfig(sequences=3, frames=2, size=(96, 64), seed=1)

@@ -31,7 +31,7 @@ import numpy as np
 from stcmot.errors import StcmotError
 
 if TYPE_CHECKING:
-    from stcmot.data.synth.render import SynthSequence
+    from stcmot.synth.render import SynthSequence
 
 __all__ = [
     "SynthConfig",
@@ -148,7 +148,7 @@ def sequence_name(index: int) -> str:
 
 def generate_sequence(config: SynthConfig, index: int) -> SynthSequence:
     """Sequence ``index`` of ``config`` in memory: annotations now, frames via ``.render(f)``."""
-    from stcmot.data.synth.render import build_sequence
+    from stcmot.synth.render import build_sequence
 
     d = config.difficulty
     return build_sequence(
@@ -244,7 +244,7 @@ def synthesize(
     with atomic_write(out / "synth.json", "w") as fh:
         json.dump(
             {
-                "generator": "stcmot.data.synth",
+                "generator": "stcmot.synth",
                 "version": GENERATOR_VERSION,
                 "config": asdict(config),
                 "sequences": facts,
