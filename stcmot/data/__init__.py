@@ -1,7 +1,8 @@
 """Data sets: readers, the sequence data model, pair samplers, augmentation and targets.
 
-Public entry point: :func:`load_sequences`. Heavy pieces (opencv, torch, Lightning) are only
-imported by the modules that need them.
+Public entry point: :func:`load_sequences`. Also here: table and image I/O (:mod:`.io`), the
+frame sources of ``stcmot track`` (:mod:`.sources`) and the letterbox (:mod:`.letterbox`).
+Heavy pieces (opencv, torch, Lightning) are only imported by the modules that need them.
 """
 
 from __future__ import annotations
