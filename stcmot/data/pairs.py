@@ -17,6 +17,7 @@ from torch.utils.data.distributed import DistributedSampler
 
 from stcmot.data.config import REDUCED_DECODE
 from stcmot.data.labels import LabelledSequence
+from stcmot.data.letterbox import letterbox_matrix, to_tensor_layout
 from stcmot.data.samplers import PairSampler
 from stcmot.data.targets import MAX_OBJECTS, MIN_OVERLAP, MIN_RADIUS, FrameTargets, build_targets
 from stcmot.data.transforms import (
@@ -24,11 +25,9 @@ from stcmot.data.transforms import (
     AugmentedFrame,
     AugmentParams,
     augment_frame,
-    letterbox_matrix,
     output_size,
     random_matrix,
     sample_pair_params,
-    to_tensor_layout,
 )
 from stcmot.errors import DataError
 
@@ -155,7 +154,7 @@ class FramePairDataset(Dataset):
         size = ls.sequence.image_size
         if not self.reduced_decode or size is None:
             return 1
-        from stcmot.data._images import decode_reduction
+        from stcmot.data.io import decode_reduction
 
         h, w = self.input_size
         lb = letterbox_matrix(tuple(size), (w, h))  # original -> input pixels
