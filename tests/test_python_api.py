@@ -10,13 +10,13 @@ import torch
 
 from stcmot import StcmotError
 from stcmot.data.datamodule import PairDataModule
-from stcmot.data.synth import SynthConfig, synthesize
 from stcmot.heads.centernet import CenterNetHead, ReIDHead
 from stcmot.heads.tdrm import TDRM
 from stcmot.heads.tebm import TEBM
 from stcmot.lit import STCMOTModule
 from stcmot.models.network import STCMOTNet
 from stcmot.optim import OptimConfig
+from stcmot.synth import SynthConfig, synthesize
 
 
 def _net(num_classes: int = 10, dim: int = 32) -> STCMOTNet:

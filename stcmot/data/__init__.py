@@ -7,19 +7,8 @@ Heavy pieces (opencv, torch, Lightning) are only imported by the modules that ne
 
 from __future__ import annotations
 
-from stcmot._registry import Registry
+from stcmot.data.registries import DATASETS, SAMPLERS
 from stcmot.data.sequence import Annotations, Sequence
-
-DATASETS = Registry(
-    "datasets",
-    contract="reader(root, *, sequences=None, require_images=True) -> list[Sequence]",
-    builtins=("stcmot.data.visdrone", "stcmot.data.uavdt", "stcmot.data.mot"),
-)
-SAMPLERS = Registry(
-    "samplers",
-    contract="sampler(**kwargs) with .previous(frames, num_frames, rng) -> previous frame numbers",
-    builtins=("stcmot.data.samplers",),
-)
 
 
 def load_sequences(root, format: str | None = None, **kwargs) -> list[Sequence]:

@@ -33,7 +33,7 @@ class DataConfig:
         test: of the test split.
         train_sequences: restrict a split to these sequence names (also ``val_``, ``test_``).
         synth: when set, ``stcmot fit`` first writes a synthetic data set at ``train`` (and a
-            smaller one at ``val``) with these :class:`stcmot.data.synth.SynthConfig` settings,
+            smaller one at ``val``) with these :class:`stcmot.synth.SynthConfig` settings,
             unless one written with the same settings is there already.
         require_images: readers refuse sequences without frames.
         classes: class index i is trained from the data set categories ``classes[i]`` (an id
@@ -61,7 +61,7 @@ class DataConfig:
     train_sequences: list[str] | None = None
     val_sequences: list[str] | None = None
     test_sequences: list[str] | None = None
-    synth: Annotated[dict | None, KwargsOf("stcmot.data.synth:SynthConfig", construct=True)] = None
+    synth: Annotated[dict | None, KwargsOf("stcmot.synth:SynthConfig", construct=True)] = None
     require_images: bool = True
     classes: list[int | list[int]] = field(default_factory=lambda: list(range(1, 11)))
     num_classes: int = 10

@@ -6,8 +6,8 @@ import os
 from collections.abc import Callable
 from pathlib import Path
 
-from stcmot.data import DATASETS
 from stcmot.data.mot import looks_like_mot, read_mot
+from stcmot.data.registries import DATASETS
 from stcmot.data.sequence import Sequence
 from stcmot.data.uavdt import looks_like_uavdt, read_uavdt
 from stcmot.data.visdrone import looks_like_visdrone, read_visdrone

@@ -23,7 +23,6 @@ from pathlib import Path
 
 import numpy as np
 
-from stcmot.data.sequence import Annotations
 from stcmot.errors import DataError, DataWarning
 
 __all__ = [
@@ -37,7 +36,6 @@ __all__ = [
     "check_frame_range",
     "warn_if_empty",
     "max_frame",
-    "to_annotations",
     "select_sequences",
     # frame images
     "IMAGE_SUFFIXES",
@@ -372,43 +370,6 @@ def warn_if_empty(table: Table, sequence: str) -> None:
 def max_frame(*tables: Table | None, frame: str = "frame") -> int:
     """The largest frame number in the tables (0 when they are all empty)."""
     return max([int(t.col(frame).max()) for t in tables if t is not None and len(t)] or [0])
-
-
-def to_annotations(
-    table: Table,
-    *,
-    category: str | np.ndarray | int = 1,
-    score: str | np.ndarray | float | None = None,
-    truncation: str | np.ndarray | int | None = None,
-    occlusion: str | np.ndarray | float | None = None,
-    track_id: str | int = "id",
-) -> Annotations:
-    """Build :class:`Annotations` from a box table (``frame, id, left, top, width, height``).
-
-    Each of the other columns is a column name, an (N,) array, a constant, or None for the
-    data model's default (score 1, truncation and occlusion -1).
-    """
-    n = len(table)
-
-    def column(spec):
-        if spec is None:
-            return None
-        if isinstance(spec, str):
-            return table.col(spec)
-        arr = np.asarray(spec)
-        return np.broadcast_to(arr, (n,)) if arr.ndim == 0 else arr
-
-    ids = column(track_id)
-    boxes = np.stack([table.col(k) for k in ("left", "top", "width", "height")], axis=1)
-    return Annotations.from_arrays(
-        frame=table.col("frame"),
-        track_id=ids,
-        boxes=boxes.reshape(n, 4),
-        category=column(category),
-        score=column(score),
-        truncation=column(truncation),
-        occlusion=column(occlusion),
-    )
 
 
 # -- reader arguments -------------------------------------------------------------------------

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 
-from stcmot.data import DATASETS
 from stcmot.data.io import (
     IMAGE_SUFFIXES,
     Table,
@@ -21,10 +20,10 @@ from stcmot.data.io import (
     read_image_size,
     read_table,
     select_sequences,
-    to_annotations,
     warn_if_empty,
 )
-from stcmot.data.sequence import Sequence
+from stcmot.data.registries import DATASETS
+from stcmot.data.sequence import Sequence, to_annotations
 from stcmot.errors import DataError
 
 __all__ = [

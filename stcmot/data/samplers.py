@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from stcmot.data import SAMPLERS
+from stcmot.data.registries import SAMPLERS
 from stcmot.errors import StcmotError
 
 

@@ -196,3 +196,41 @@ def check_frame_size(
         f"first frame is {size[0]}x{size[1]}; every frame of a sequence must have the same size",
         file=path,
     )
+
+
+def to_annotations(
+    table,
+    *,
+    category: str | np.ndarray | int = 1,
+    score: str | np.ndarray | float | None = None,
+    truncation: str | np.ndarray | int | None = None,
+    occlusion: str | np.ndarray | float | None = None,
+    track_id: str | int = "id",
+) -> Annotations:
+    """Build :class:`Annotations` from a box table (``frame, id, left, top, width, height``,
+    a :class:`stcmot.data.io.Table`).
+
+    Each of the other columns is a column name, an (N,) array, a constant, or None for the
+    data model's default (score 1, truncation and occlusion -1).
+    """
+    n = len(table)
+
+    def column(spec):
+        if spec is None:
+            return None
+        if isinstance(spec, str):
+            return table.col(spec)
+        arr = np.asarray(spec)
+        return np.broadcast_to(arr, (n,)) if arr.ndim == 0 else arr
+
+    ids = column(track_id)
+    boxes = np.stack([table.col(k) for k in ("left", "top", "width", "height")], axis=1)
+    return Annotations.from_arrays(
+        frame=table.col("frame"),
+        track_id=ids,
+        boxes=boxes.reshape(n, 4),
+        category=column(category),
+        score=column(score),
+        truncation=column(truncation),
+        occlusion=column(occlusion),
+    )

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from stcmot.data import DATASETS
 from stcmot.data.io import (
     Table,
     check_allowed,
@@ -19,10 +18,10 @@ from stcmot.data.io import (
     read_image_size,
     read_table,
     select_sequences,
-    to_annotations,
     warn_if_empty,
 )
-from stcmot.data.sequence import Annotations, Sequence
+from stcmot.data.registries import DATASETS
+from stcmot.data.sequence import Annotations, Sequence, to_annotations
 from stcmot.errors import DataError
 
 __all__ = [

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import numpy as np
 
-from stcmot.data import DATASETS
 from stcmot.data.io import (
     check_allowed,
     check_boxes,
@@ -18,10 +17,10 @@ from stcmot.data.io import (
     read_image_size,
     read_table,
     select_sequences,
-    to_annotations,
     warn_if_empty,
 )
-from stcmot.data.sequence import Sequence
+from stcmot.data.registries import DATASETS
+from stcmot.data.sequence import Sequence, to_annotations
 from stcmot.errors import DataError
 
 __all__ = ["COLUMNS", "CATEGORIES", "IGNORE_CATEGORIES", "read_visdrone", "looks_like_visdrone"]

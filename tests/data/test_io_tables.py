@@ -14,8 +14,8 @@ from stcmot.data.io import (
     check_unique,
     read_table,
     select_sequences,
-    to_annotations,
 )
+from stcmot.data.sequence import to_annotations
 from stcmot.errors import DataError
 
 COLS = ("frame", "id", "left", "top", "width", "height", "score")
