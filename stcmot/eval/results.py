@@ -21,7 +21,14 @@ from stcmot._io import atomic_write
 from stcmot.data._parse import read_table
 from stcmot.errors import DataError, StcmotError
 
-__all__ = ["FORMATS", "Results", "read_results", "write_results", "check_no_duplicates"]
+__all__ = [
+    "FORMATS",
+    "Results",
+    "as_written",
+    "read_results",
+    "write_results",
+    "check_no_duplicates",
+]
 
 FORMATS = ("visdrone", "mot")
 _COLUMNS = {
@@ -256,6 +263,36 @@ def write_results(
         StcmotError: unknown format, mismatched lengths, missing classes for ``visdrone``,
             frames < 1, non-finite or negative-size boxes.
     """
+    cols = _text_columns(frames, ids, boxes_xywh, scores, classes, format, path)
+    n = len(cols[0])
+    with atomic_write(path, "w", newline="\n") as fh:
+        if n:
+            rows = np.stack([*cols, np.full(n, "-1"), np.full(n, "-1")], axis=1)  # (N, 10) str
+            fh.write("\n".join(",".join(r) for r in rows.tolist()))
+            fh.write("\n")
+
+
+def as_written(
+    frames, ids, boxes_xywh, scores=None, classes=None, format: str = "visdrone"
+) -> Results:
+    """The rows :func:`write_results` would write, as :func:`read_results` reads them back
+    (boxes rounded to 3 decimals, scores to 4), without a file: scoring them in memory gives
+    the numbers of the result file. Arguments and errors as :func:`write_results`."""
+    frame, track_id, *box, score, category = _text_columns(
+        frames, ids, boxes_xywh, scores, classes, format, None
+    )
+    n = len(frame)
+    return Results.from_arrays(
+        frame.astype(np.int64),
+        track_id.astype(np.int64),
+        np.stack(box, axis=1).astype(np.float64) if n else np.zeros((0, 4)),
+        score=score.astype(np.float64),
+        category=category.astype(np.int64) if format == "visdrone" else None,
+    )
+
+
+def _text_columns(frames, ids, boxes_xywh, scores, classes, format, path) -> list[np.ndarray]:
+    """The first eight columns of a result file as (N,) text arrays, the rows checked."""
     if format not in FORMATS:
         raise StcmotError(f"unknown result format {format!r} (expected {', '.join(FORMATS)})")
     frames = np.asarray(frames).reshape(-1)
@@ -282,17 +319,10 @@ def write_results(
             raise StcmotError("frame numbers must be whole numbers >= 1", file=path)
         if not np.isfinite(boxes).all() or (boxes[:, 2:] < 0).any():
             raise StcmotError("boxes must be finite with width, height >= 0", file=path)
-    cols = [
+    return [
         frames.astype(np.int64).astype(str),
         ids.astype(np.int64).astype(str),
         *(_number_text(boxes[:, j], 3) for j in range(4)),
         _number_text(scores, 4),
         classes.astype(np.int64).astype(str),
-        np.full(n, "-1"),
-        np.full(n, "-1"),
     ]
-    with atomic_write(path, "w", newline="\n") as fh:
-        if n:
-            rows = np.stack(cols, axis=1)  # (N, 10) str
-            fh.write("\n".join(",".join(r) for r in rows.tolist()))
-            fh.write("\n")
