@@ -178,6 +178,8 @@ def detection_sources(detections: str | os.PathLike) -> list[Source]:
 # -- the tracking loop -------------------------------------------------------------------------
 @dataclass
 class SequenceResult:
+    """The tracks of one sequence, one row per box."""
+
     name: str
     frames: np.ndarray  # (N,)
     ids: np.ndarray
@@ -187,6 +189,15 @@ class SequenceResult:
     num_frames: int
     seconds: float
     embeddings: np.ndarray | None = None  # (N, D) when the model gave them
+
+    def as_results(self, format: str = "visdrone"):
+        """The rows as the ``<seq>.txt`` file of ``format`` holds them (boxes rounded as
+        written), an :class:`stcmot.eval.Results` for :func:`stcmot.eval.evaluate`."""
+        from stcmot.eval.results import as_written
+
+        return as_written(
+            self.frames, self.ids, self.boxes_xywh, self.scores, self.classes, format=format
+        )
 
 
 def track_source(
@@ -360,20 +371,25 @@ def run_tracking(
 
 
 def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None):
-    """Track a data set with a network and score it; returns the evaluator's ``EvalResult``."""
-    import tempfile
+    """Track a data set with a network and score it, in memory (no result files); returns the
+    evaluator's ``EvalResult``, the numbers ``stcmot track`` then ``stcmot eval`` give.
 
+    Args:
+        net: the streaming network (in eval mode).
+        gt_root: the data set root (images and GT).
+        tracker_spec: the tracker's recipe section (``{"name": ..., ...}``).
+        protocol: the evaluation protocol (``visdrone``, ``uavdt``, ``mot``, ``motmetrics``).
+        categories: class index -> data set category (:func:`categories_of`).
+        sequences: only these sequences (all when None).
+    """
     from stcmot.data import load_sequences
     from stcmot.eval import evaluate
 
     seqs = load_sequences(gt_root, sequences=sequences)
-    sources = [Source(s.name, s.num_frames, s.read_frame, path=Path(gt_root)) for s in seqs]
-    with tempfile.TemporaryDirectory(prefix="stcmot-val-") as tmp:
-        import contextlib
-        import io
-
-        with contextlib.redirect_stderr(io.StringIO()):
-            run_tracking(
-                sources, tracker_spec, Path(tmp), net=net, categories=categories, progress=False
-            )
-        return evaluate(gt_root, tmp, protocol, sequences=[s.name for s in seqs])
+    tracker = build_tracker(tracker_spec)
+    results = {}
+    for seq in seqs:
+        src = Source(seq.name, seq.num_frames, seq.read_frame, path=Path(gt_root))
+        res = track_source(src, tracker, net, categories=categories, progress=False)
+        results[seq.name] = res.as_results()
+    return evaluate(gt_root, results, protocol, sequences=[s.name for s in seqs])

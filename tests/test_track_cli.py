@@ -136,3 +136,16 @@ def test_track_errors_leave_nothing(synth, tmp_path, capsys, monkeypatch):
     assert main(["track", "--detections", str(tmp_path / "nope")]) == 2
     assert main(["track", "--detections", str(synth / "dets"), "--tracker", "bytetrak"]) == 2
     assert "did you mean 'bytetrack'" in capsys.readouterr().err
+
+
+def test_tracks_in_memory_score_as_their_result_files(synth, tmp_path):
+    from stcmot import track
+    from stcmot.eval import evaluate
+
+    sources = track.detection_sources(synth / "dets")
+    spec = {"name": "bytetrack", "mode": "iou", "track_thresh": 0.5}
+    done = track.run_tracking(sources, spec, tmp_path / "res", progress=False)
+    files = evaluate(synth / "data", tmp_path / "res")
+    assert files.overall.tp > 0 and files.overall.fn > 0
+    memory = evaluate(synth / "data", {r.name: r.as_results() for r in done})
+    assert memory.to_dict() == files.to_dict() and memory.per_unit == files.per_unit

@@ -178,6 +178,29 @@ def test_track_from_the_checkpoint_and_eval(trained, capsys):
     assert "OVERALL" in capsys.readouterr().out
 
 
+def test_validation_tracking_is_in_memory_and_scores_as_track_then_eval(trained, tmp_path, capsys):
+    """What fit logs as val/MOTA: the numbers of ``stcmot track`` then ``stcmot eval``, with no
+    result files and nothing printed."""
+    from stcmot import track
+    from stcmot.eval import evaluate
+
+    tmp, run = trained
+    net = load_model(run / "checkpoints" / "last.ckpt")
+    net.configure_decode({"score_threshold": 0.02})  # boxes, though the model is barely trained
+    recipe = dict(net.recipe)
+    spec = {**recipe["tracker"], "track_thresh": 0.03, "new_track_thresh": 0.03}
+    categories = track.categories_of(recipe)
+    val = tmp / "data" / "val"
+    capsys.readouterr()
+    memory = track.track_and_evaluate(net, val, spec, "visdrone", categories=categories)
+    assert capsys.readouterr().err == ""
+    sources = track.model_sources(val)
+    track.run_tracking(sources, spec, tmp_path, net=net, categories=categories, progress=False)
+    files = evaluate(val, tmp_path, "visdrone")
+    assert files.overall.num_pred > 0
+    assert memory.per_unit == files.per_unit and memory.overall == files.overall
+
+
 def test_track_overrides_change_the_decode_not_the_network(trained, tmp_path, capsys):
     tmp, run = trained
     ckpt = str(run / "checkpoints" / "last.ckpt")
