@@ -32,132 +32,18 @@ def _resume_paths(resume: str | os.PathLike) -> tuple[Path, Path]:
     return run_dir, ckpt
 
 
-def _tracking_callback(cfg):
-    """A callback that tracks the validation sequences and logs val/MOTA and val/IDF1."""
-    import lightning as L
-
-    every = int(cfg.eval.track_every_n_epochs)
-    if every < 0 or not cfg.data.val:
+def _validation_tracking(cfg):
+    """The recipe's :class:`~stcmot.callbacks.ValidationTracking`, or None when it has no
+    validation split, ``eval.track_every_n_epochs`` is negative or no tracker is registered."""
+    if int(cfg.eval.track_every_n_epochs) < 0 or not cfg.data.val:
         return None
     from stcmot.trackers import TRACKERS
 
     if not TRACKERS.list():
         return None
+    from stcmot.callbacks import ValidationTracking
 
-    class TrackValidation(L.Callback):
-        def on_validation_epoch_end(self, trainer, module) -> None:
-            epoch, last = trainer.current_epoch, trainer.max_epochs - 1
-            due = epoch == last if every == 0 else (epoch + 1) % every == 0 or epoch == last
-            if trainer.sanity_checking or not due or not trainer.is_global_zero:
-                return
-            from omegaconf import OmegaConf
-
-            from stcmot.track import categories_of, track_and_evaluate
-
-            recipe = OmegaConf.to_container(cfg, resolve=True)
-            net = module.net
-            was_training = net.training
-            net.eval()
-            try:
-                result = track_and_evaluate(
-                    net,
-                    recipe["data"]["val"],
-                    recipe["tracker"],
-                    recipe["eval"]["protocol"],
-                    categories=categories_of(recipe),
-                    sequences=recipe["data"].get("val_sequences"),
-                )
-            finally:
-                net.train(was_training)
-            o = result.overall
-            values = {"val/MOTA": o.mota, "val/IDF1": o.idf1, "val/IDSW": float(o.idsw)}
-            module.log_dict(
-                {k: float(v) for k, v in values.items() if v is not None}, rank_zero_only=True
-            )
-
-    return TrackValidation()
-
-
-def atomic_checkpoint_io():
-    """Lightning's ``TorchCheckpointIO``, writing each checkpoint to a temporary file in its
-    own folder and renaming it into place: a kill mid-write never leaves a corrupt
-    ``last.ckpt`` (Lightning's own writes go through the system temp folder and a move, which
-    is a copy across file systems)."""
-    import torch
-    from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
-
-    from stcmot._io import atomic_write
-
-    class AtomicCheckpointIO(TorchCheckpointIO):
-        def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
-            if storage_options is not None:
-                raise TypeError("AtomicCheckpointIO.save_checkpoint takes no storage_options")
-            with atomic_write(path, "wb") as fh:
-                torch.save(checkpoint, fh)
-
-    return AtomicCheckpointIO()
-
-
-def save_last_callback(path: Path):
-    """A callback writing ``path`` (``last.ckpt``) at the end of every training epoch.
-
-    Lightning's ``ModelCheckpoint(save_last=True)`` writes ``last.ckpt`` only when it saves a
-    top-k checkpoint, which with ``check_val_every_n_epoch > 1`` (or no validation split)
-    can be never before the run ends: a killed run then has nothing to resume from.
-    """
-    from lightning.pytorch.callbacks import Checkpoint
-
-    class SaveLast(Checkpoint):  # a Checkpoint: Lightning runs it after the other callbacks
-        def on_train_epoch_end(self, trainer, pl_module) -> None:
-            if not trainer.sanity_checking and not trainer.fast_dev_run:
-                trainer.save_checkpoint(path)
-
-    return SaveLast()
-
-
-def ema_average(decay: float):
-    """The ``multi_avg_fn`` of ``torch.optim.swa_utils.AveragedModel`` for a weight EMA.
-
-    After ``n`` updates the average moves towards the weights by ``1 - d``, with
-    ``d = min(decay, (1 + n) / (10 + n))``: it forgets the random initial weights within the
-    first few dozen steps instead of about ``1 / (1 - decay)``. Integer buffers (BatchNorm's
-    step counter) take the current value. The averaged model calls it once per device and
-    dtype group, so the update count is read once per step (no per-tensor device sync).
-    """
-    import torch
-
-    def average(avgs: list, currents: list, count: torch.Tensor) -> None:
-        if not avgs[0].is_floating_point():
-            for a, c in zip(avgs, currents, strict=True):
-                a.copy_(c)
-            return
-        n = float(count)
-        weight = 1.0 - min(decay, (1.0 + n) / (10.0 + n))
-        for a, c in zip(avgs, currents, strict=True):
-            a.lerp_(c, weight)
-
-    return average
-
-
-def ema_callback(decay: float):
-    """Lightning's ``WeightAveraging`` with :func:`ema_average` (``optim.ema_decay``).
-
-    The average is updated after each optimizer step; buffers (BatchNorm statistics) are
-    averaged too. Lightning swaps the averaged weights in for validation, saves them as the
-    checkpoint's ``state_dict`` (the training weights go to ``current_model_state``, so
-    ``--resume`` continues exactly) and leaves them in the module when training ends.
-    """
-    from lightning.pytorch.callbacks import WeightAveraging
-
-    class EMA(WeightAveraging):
-        def setup(self, trainer, pl_module, stage: str) -> None:
-            # Lightning sets callbacks up before the strategy moves the module to its device,
-            # so the average would stay on the CPU: keep it on the device that trains
-            if self._device is None:
-                self._device = trainer.strategy.root_device
-            super().setup(trainer, pl_module, stage)
-
-    return EMA(multi_avg_fn=ema_average(decay))
+    return ValidationTracking.from_recipe(_container(cfg))
 
 
 def _is_checkpoint_io(plugin) -> bool:
@@ -205,6 +91,8 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
         TQDMProgressBar,
     )
 
+    from stcmot.callbacks import EMA, AtomicCheckpointIO, SaveLast
+
     cb = cfg.callbacks
     ck = cb.checkpoint
     # a validation metric can only be monitored when there is a validation split
@@ -220,7 +108,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
         )
     ]
     if ck.save_last:
-        callbacks.append(save_last_callback(run_dir / "checkpoints" / "last.ckpt"))
+        callbacks.append(SaveLast(run_dir / "checkpoints" / "last.ckpt"))
     if cb.progress_bar == "rich":
         callbacks.append(RichProgressBar())
     elif cb.progress_bar == "tqdm":
@@ -248,13 +136,13 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
         logger = TensorBoardLogger(run_dir, name="logs")
     if logger and cb.lr_monitor:
         callbacks.append(LearningRateMonitor(logging_interval="epoch"))
-    tracking = _tracking_callback(cfg)
+    tracking = _validation_tracking(cfg)
     if tracking is not None:
         callbacks.append(tracking)
     if fitting and cfg.optim.get("ema_decay"):
         # after the tracking callback: its validation tracking runs with the averaged weights,
         # which this one swaps out again at the end of the validation epoch
-        callbacks.append(ema_callback(float(cfg.optim.ema_decay)))
+        callbacks.append(EMA(float(cfg.optim.ema_decay)))
     trainer_cfg = _container(cfg)["trainer"]
     if "precision" in trainer_cfg:  # stcmot's "auto": the fast one on this machine
         chosen = resolve_precision(trainer_cfg)
@@ -266,7 +154,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
     plugins = trainer_cfg.pop("plugins", None) or []
     plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
     if not any(_is_checkpoint_io(p) for p in plugins):
-        plugins.append(atomic_checkpoint_io())
+        plugins.append(AtomicCheckpointIO())
     kwargs = {
         **trainer_cfg,
         "plugins": plugins,

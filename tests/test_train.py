@@ -484,7 +484,7 @@ def test_ema_average_follows_its_recursion():
     # d_n = min(decay, (1 + n) / (10 + n)); BatchNorm's statistics are averaged, its counter not
     from torch.optim.swa_utils import AveragedModel
 
-    from stcmot.train import ema_average
+    from stcmot.callbacks import ema_average
 
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.BatchNorm1d(2))

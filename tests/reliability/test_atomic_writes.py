@@ -36,13 +36,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from stcmot.callbacks import AtomicCheckpointIO
 from stcmot.eval.results import write_results
-from stcmot.train import atomic_checkpoint_io
 
 torch.set_num_threads(1)
 out = Path(sys.argv[1])
 rows = int(sys.argv[2])
-io = atomic_checkpoint_io()  # imports Lightning here, once
+io = AtomicCheckpointIO()  # Lightning was imported with the module, once
 print("ready", flush=True)
 for line in sys.stdin:  # one line per round: the round number
     pid = os.fork()

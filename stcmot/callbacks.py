@@ -1,0 +1,185 @@
+"""The Lightning callbacks and checkpoint IO of ``stcmot fit``, for any ``lightning.Trainer``.
+
+``trainer = lightning.Trainer(callbacks=[SaveLast("run/last.ckpt"), EMA(0.999),
+ValidationTracking("data/val", {"name": "bytetrack"}, categories=[1, 4])],
+plugins=[AtomicCheckpointIO()])``: what :func:`stcmot.train.make_trainer` builds from a recipe.
+Importing this module imports Lightning (``import stcmot`` does not).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
+from lightning.pytorch.callbacks import Checkpoint, WeightAveraging
+
+from stcmot._io import atomic_write
+
+__all__ = ["AtomicCheckpointIO", "SaveLast", "EMA", "ema_average", "ValidationTracking"]
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Lightning's ``TorchCheckpointIO``, writing each checkpoint to a temporary file in its
+    own folder and renaming it into place: a kill mid-write never leaves a corrupt
+    ``last.ckpt`` (Lightning's own writes go through the system temp folder and a move, which
+    is a copy across file systems). Pass it as ``Trainer(plugins=[AtomicCheckpointIO()])``."""
+
+    def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
+        if storage_options is not None:
+            raise TypeError("AtomicCheckpointIO.save_checkpoint takes no storage_options")
+        with atomic_write(path, "wb") as fh:
+            torch.save(checkpoint, fh)
+
+
+class SaveLast(Checkpoint):  # a Checkpoint: Lightning runs it after the other callbacks
+    """Write ``path`` (``last.ckpt``) at the end of every training epoch.
+
+    Lightning's ``ModelCheckpoint(save_last=True)`` writes ``last.ckpt`` only when it saves a
+    top-k checkpoint, which with ``check_val_every_n_epoch > 1`` (or no validation split)
+    can be never before the run ends: a killed run then has nothing to resume from.
+
+    Args:
+        path: the checkpoint file to (over)write.
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        self.path = Path(path)
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        if not trainer.sanity_checking and not trainer.fast_dev_run:
+            trainer.save_checkpoint(self.path)
+
+
+def ema_average(decay: float):
+    """The ``multi_avg_fn`` of ``torch.optim.swa_utils.AveragedModel`` for a weight EMA.
+
+    After ``n`` updates the average moves towards the weights by ``1 - d``, with
+    ``d = min(decay, (1 + n) / (10 + n))``: it forgets the random initial weights within the
+    first few dozen steps instead of about ``1 / (1 - decay)``. Integer buffers (BatchNorm's
+    step counter) take the current value. The averaged model calls it once per device and
+    dtype group, so the update count is read once per step (no per-tensor device sync).
+    """
+
+    def average(avgs: list, currents: list, count: torch.Tensor) -> None:
+        if not avgs[0].is_floating_point():
+            for a, c in zip(avgs, currents, strict=True):
+                a.copy_(c)
+            return
+        n = float(count)
+        weight = 1.0 - min(decay, (1.0 + n) / (10.0 + n))
+        for a, c in zip(avgs, currents, strict=True):
+            a.lerp_(c, weight)
+
+    return average
+
+
+class EMA(WeightAveraging):
+    """Lightning's ``WeightAveraging`` with :func:`ema_average` (the recipe's ``optim.ema_decay``).
+
+    The average is updated after each optimizer step; buffers (BatchNorm statistics) are
+    averaged too. Lightning swaps the averaged weights in for validation, saves them as the
+    checkpoint's ``state_dict`` (the training weights go to ``current_model_state``, so
+    ``--resume`` continues exactly) and leaves them in the module when training ends.
+
+    Args:
+        decay: the EMA decay per optimizer step, in (0, 1).
+    """
+
+    def __init__(self, decay: float) -> None:
+        super().__init__(multi_avg_fn=ema_average(float(decay)))
+        self.decay = float(decay)
+
+    def setup(self, trainer, pl_module, stage: str) -> None:
+        # Lightning sets callbacks up before the strategy moves the module to its device,
+        # so the average would stay on the CPU: keep it on the device that trains
+        if self._device is None:
+            self._device = trainer.strategy.root_device
+        super().setup(trainer, pl_module, stage)
+
+
+class ValidationTracking(L.Callback):
+    """Track the validation sequences with the module's network and log ``val/MOTA``,
+    ``val/IDF1`` and ``val/IDSW`` (on rank 0), in memory: the numbers of ``stcmot track`` then
+    ``stcmot eval`` on the same split (:func:`stcmot.track.track_and_evaluate`).
+
+    Args:
+        root: the validation data set root (images and GT).
+        tracker: the tracker's recipe section, ``{"name": "bytetrack", ...}``.
+        protocol: the evaluation protocol (``visdrone``, ``uavdt``, ``mot``, ``motmetrics``).
+        categories: class index -> the data set category written for it
+            (:func:`stcmot.track.categories_of`).
+        sequences: only these sequences (all when None).
+        every_n_epochs: track after every n-th epoch and after the last; 0: after the last
+            only.
+    """
+
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        tracker: Mapping[str, Any],
+        protocol: str = "visdrone",
+        *,
+        categories: Sequence[int],
+        sequences: Sequence[str] | None = None,
+        every_n_epochs: int = 0,
+    ) -> None:
+        if every_n_epochs < 0:
+            raise ValueError(f"every_n_epochs must be >= 0, got {every_n_epochs}")
+        self.root = Path(root)
+        self.tracker = dict(tracker)
+        self.protocol = protocol
+        self.categories = np.asarray(categories, dtype=np.int64)
+        self.sequences = None if sequences is None else list(sequences)
+        self.every_n_epochs = int(every_n_epochs)
+
+    @classmethod
+    def from_recipe(cls, recipe: Mapping[str, Any]) -> ValidationTracking:
+        """From a resolved recipe: ``data.val``, ``data.val_sequences``, ``data.classes``,
+        ``tracker``, ``eval.protocol`` and ``eval.track_every_n_epochs``."""
+        from stcmot.track import categories_of
+
+        data, ev = recipe["data"], recipe["eval"]
+        return cls(
+            data["val"],
+            recipe["tracker"],
+            ev["protocol"],
+            categories=categories_of(recipe),
+            sequences=data.get("val_sequences"),
+            every_n_epochs=int(ev["track_every_n_epochs"]),
+        )
+
+    def _due(self, epoch: int, last: int) -> bool:
+        every = self.every_n_epochs
+        return epoch == last if every == 0 else (epoch + 1) % every == 0 or epoch == last
+
+    def on_validation_epoch_end(self, trainer, pl_module) -> None:
+        due = self._due(trainer.current_epoch, trainer.max_epochs - 1)
+        if trainer.sanity_checking or not due or not trainer.is_global_zero:
+            return
+        from stcmot.track import track_and_evaluate
+
+        net = pl_module.net
+        was_training = net.training
+        net.eval()
+        try:
+            result = track_and_evaluate(
+                net,
+                self.root,
+                self.tracker,
+                self.protocol,
+                categories=self.categories,
+                sequences=self.sequences,
+            )
+        finally:
+            net.train(was_training)
+        o = result.overall
+        values = {"val/MOTA": o.mota, "val/IDF1": o.idf1, "val/IDSW": float(o.idsw)}
+        pl_module.log_dict(
+            {k: float(v) for k, v in values.items() if v is not None}, rank_zero_only=True
+        )
