@@ -13,7 +13,6 @@ import os
 import sys
 import warnings
 from collections.abc import Sequence
-from pathlib import Path
 
 from stcmot.errors import StcmotError
 
@@ -159,80 +158,22 @@ def cmd_fit(args) -> int:
 
 def cmd_track(args) -> int:
     from stcmot import track
-    from stcmot.config import load_recipe
-    from stcmot.runs import start_run
 
-    if bool(args.source) == bool(args.detections):
-        raise StcmotError(
-            "stcmot track: give --source (a video, image folder or data set, with --ckpt) or --detections"
-        )
-    if args.source and not args.ckpt:
-        raise StcmotError(
-            "stcmot track: --source needs a trained model (--ckpt); without one use --detections"
-        )
-    # the inputs first (cheap, and the usual mistakes), then the model
-    sources = (
-        track.model_sources(args.source)
-        if args.source
-        else track.detection_sources(args.detections)
-    )
-    net = None
-    if args.ckpt:
-        from stcmot.models import load_model
-
-        net = load_model(args.ckpt)
-    if args.recipe:
-        base = args.recipe
-    elif net is not None:
-        base = dict(net.recipe)
-    else:  # detections only: nothing to train, the schema's defaults with an IoU tracker
-        base = {
-            "name": "detections",
-            "data": {"train": "unused"},
-            "tracker": {"name": "bytetrack", "mode": "iou"},
-        }
-    overrides = list(args.overrides)
-    if net is not None:
-        # a trained network's architecture is fixed: only its decode settings can change
-        keys = [o.split("=", 1)[0].strip() for o in overrides]
-        fixed = [
-            k
-            for k in keys
-            if (k == "model" or k.startswith("model."))
-            and not (k == "model.decode" or k.startswith("model.decode."))
-        ]
-        if fixed:
-            raise StcmotError(
-                f"{fixed[0]}: the checkpoint fixes the network; when tracking only "
-                f"model.decode.* ({', '.join(type(net).DECODE_KEYS)}) can be overridden"
-            )
-    if args.tracker:
-        overrides.insert(0, f"tracker={{name: {args.tracker}}}")
-    cfg = load_recipe(base, overrides, plugins=("trackers",), check_trainer=False)
-    from omegaconf import OmegaConf
-
-    recipe = OmegaConf.to_container(cfg, resolve=True)
-    if net is not None:
-        net.configure_decode(recipe["model"].get("decode") or {})
-    made: list[Path] = []
-
-    def out() -> Path:  # the run folder is made once the first sequence is tracked
-        made.append(Path(args.out) if args.out else start_run(cfg, "track", args.name) / "results")
-        return made[0]
-
-    categories = track.categories_of(recipe) if net is not None else None
-    track.run_tracking(
-        sources,
-        recipe["tracker"],
-        Path(args.out) if args.out else out,
-        net=net,
-        categories=categories,
-        fmt=args.format,
+    folder = track.track(
+        args.source,
+        detections=args.detections,
+        ckpt=args.ckpt,
+        recipe=args.recipe,
+        overrides=args.overrides,
+        tracker=args.tracker,
+        out=args.out,
+        name=args.name,
+        format=args.format,
+        video=args.video,
         resume=args.resume,
         progress=not args.no_progress,
-        video=args.video,
     )
-    print(f"results: {args.out or (made[0] if made else 'nothing tracked')}")
+    print(f"results: {args.out or (folder or 'nothing tracked')}")
     return 0
 
 

@@ -12,7 +12,7 @@ import os
 import re
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -393,3 +393,158 @@ def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories,
         res = track_source(src, tracker, net, categories=categories, progress=False)
         results[seq.name] = res.as_results()
     return evaluate(gt_root, results, protocol, sequences=[s.name for s in seqs])
+
+
+# -- the tracking policy (what ``stcmot track`` runs) ------------------------------------------
+# detections only: nothing to train, the schema's defaults with an IoU tracker
+DETECTIONS_RECIPE = {
+    "name": "detections",
+    "data": {"train": "unused"},
+    "tracker": {"name": "bytetrack", "mode": "iou"},
+}
+
+
+def tracking_recipe(
+    net=None,
+    recipe: str | os.PathLike | dict | None = None,
+    overrides: Sequence[str] = (),
+    *,
+    tracker: str | None = None,
+):
+    """The recipe a tracking run uses, loaded and checked.
+
+    The base is ``recipe`` when given, else the network's own (the checkpoint's), else
+    :data:`DETECTIONS_RECIPE`. With a network, ``model.*`` overrides other than
+    ``model.decode.*`` are refused (the checkpoint fixes the architecture), and the recipe's
+    ``model.decode`` is applied to the network.
+
+    Args:
+        net: the trained network (:func:`stcmot.load_model`), or None for detection files.
+        recipe: a bundled recipe name, a YAML path or a mapping.
+        overrides: ``key=value`` recipe or tracker overrides.
+        tracker: a tracker name replacing the recipe's tracker (its defaults).
+
+    Returns:
+        The resolved ``omegaconf.DictConfig``.
+
+    Raises:
+        StcmotError: a ``model.*`` override with a network; RecipeError for bad keys.
+    """
+    from stcmot.config import load_recipe
+
+    if recipe:
+        base = recipe
+    elif net is not None:
+        base = dict(net.recipe)
+    else:
+        base = DETECTIONS_RECIPE
+    overrides = list(overrides)
+    if net is not None:
+        # a trained network's architecture is fixed: only its decode settings can change
+        keys = [o.split("=", 1)[0].strip() for o in overrides]
+        fixed = [
+            k
+            for k in keys
+            if (k == "model" or k.startswith("model."))
+            and not (k == "model.decode" or k.startswith("model.decode."))
+        ]
+        if fixed:
+            raise StcmotError(
+                f"{fixed[0]}: the checkpoint fixes the network; when tracking only "
+                f"model.decode.* ({', '.join(type(net).DECODE_KEYS)}) can be overridden"
+            )
+    if tracker:
+        overrides.insert(0, f"tracker={{name: {tracker}}}")
+    cfg = load_recipe(base, overrides, plugins=("trackers",), check_trainer=False)
+    if net is not None:
+        from omegaconf import OmegaConf
+
+        model = OmegaConf.to_container(cfg, resolve=True)["model"]
+        net.configure_decode(model.get("decode") or {})
+    return cfg
+
+
+def track(
+    source: str | os.PathLike | None = None,
+    *,
+    detections: str | os.PathLike | None = None,
+    ckpt: str | os.PathLike | None = None,
+    recipe: str | os.PathLike | dict | None = None,
+    overrides: Sequence[str] = (),
+    tracker: str | None = None,
+    out: str | os.PathLike | None = None,
+    name: str | None = None,
+    format: str = "visdrone",
+    video: bool = False,
+    resume: bool = False,
+    progress: bool = True,
+) -> Path | None:
+    """Track videos, image folders or data sets with a trained model, or detection files with
+    a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
+
+    The inputs are checked first (cheap, and the usual mistakes), then the model is loaded
+    and the recipe built (:func:`tracking_recipe`).
+
+    Args:
+        source: a video file, an image folder or a data set root (needs ``ckpt``).
+        detections: a MOTChallenge ``det.txt`` file or a folder of them (no model needed).
+        ckpt: the trained checkpoint.
+        recipe: the recipe (default: the checkpoint's own; for detections, an IoU tracker).
+        overrides: ``key=value`` recipe or tracker overrides (``model.decode.*`` only, with a
+            checkpoint).
+        tracker: a tracker name (default: the recipe's).
+        out: the results folder (default: ``<run.root>/track/<name>/results``, made once the
+            first sequence is tracked).
+        name: the run name when ``out`` is None (default: the recipe's).
+        format: the result file format, ``visdrone`` or ``mot``.
+        video: also write ``<seq>.mp4``, ``<seq>_strip.png`` and ``<seq>_embeddings.png``.
+        resume: skip sequences whose result file exists in ``out``.
+        progress: show a progress bar per sequence.
+
+    Returns:
+        The results folder, or None when nothing was tracked.
+
+    Raises:
+        StcmotError: neither or both of ``source`` and ``detections``, ``source`` without
+            ``ckpt``, missing inputs, a ``model.*`` override, bad recipe keys.
+    """
+    if bool(source) == bool(detections):
+        raise StcmotError(
+            "stcmot track: give --source (a video, image folder or data set, with --ckpt) or --detections"
+        )
+    if source and not ckpt:
+        raise StcmotError(
+            "stcmot track: --source needs a trained model (--ckpt); without one use --detections"
+        )
+    sources = model_sources(source) if source else detection_sources(detections)
+    net = None
+    if ckpt:
+        from stcmot.models import load_model
+
+        net = load_model(ckpt)
+    cfg = tracking_recipe(net, recipe, overrides, tracker=tracker)
+    from omegaconf import OmegaConf
+
+    from stcmot.runs import start_run
+
+    made: list[Path] = []
+
+    def make_folder() -> Path:  # the run folder is made once the first sequence is tracked
+        made.append(Path(out) if out else start_run(cfg, "track", name) / "results")
+        return made[0]
+
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    run_tracking(
+        sources,
+        resolved["tracker"],
+        Path(out) if out else make_folder,
+        net=net,
+        categories=categories_of(resolved) if net is not None else None,
+        fmt=format,
+        resume=resume,
+        progress=progress,
+        video=video,
+    )
+    if out:
+        return Path(out)
+    return made[0] if made else None

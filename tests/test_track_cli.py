@@ -149,3 +149,30 @@ def test_tracks_in_memory_score_as_their_result_files(synth, tmp_path):
     assert files.overall.tp > 0 and files.overall.fn > 0
     memory = evaluate(synth / "data", {r.name: r.as_results() for r in done})
     assert memory.to_dict() == files.to_dict() and memory.per_unit == files.per_unit
+
+
+def test_python_tracking_gets_the_cli_default_recipe_and_refusals(synth, tmp_path, capsys):
+    from stcmot import track
+    from stcmot.errors import StcmotError
+
+    dets = str(synth / "dets")
+    assert (
+        main(["track", "--detections", dets, "--out", str(tmp_path / "cli"), "--no-progress"]) == 0
+    )
+    folder = track.track(detections=dets, out=tmp_path / "py", progress=False)
+    for name in ("synth_0000.txt", "synth_0001.txt"):  # the IoU tracker of the default recipe
+        assert (folder / name).read_bytes() == (tmp_path / "cli" / name).read_bytes()
+    for kwargs, argv in (
+        ({"source": synth / "data"}, ["--source", str(synth / "data")]),
+        ({}, []),
+        (
+            {"detections": dets, "tracker": "bytetrak"},
+            ["--detections", dets, "--tracker", "bytetrak"],
+        ),
+    ):
+        with pytest.raises(StcmotError) as refused:
+            track.track(**kwargs, out=tmp_path / "none")
+        capsys.readouterr()
+        assert main(["track", *argv, "--out", str(tmp_path / "none")]) == 2
+        assert capsys.readouterr().err == f"stcmot: error: {refused.value.one_line()}\n"
+    assert not (tmp_path / "none").exists()

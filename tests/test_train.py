@@ -217,6 +217,32 @@ def test_track_overrides_change_the_decode_not_the_network(trained, tmp_path, ca
     assert not (tmp_path / "bad").exists()
 
 
+def test_python_tracking_gets_the_cli_policy(trained, tmp_path, capsys):
+    """``stcmot.track.track`` refuses a ``model.*`` override exactly as ``stcmot track`` does,
+    and tracks with the checkpoint's own recipe by default."""
+    from stcmot import track
+
+    tmp, run = trained
+    ckpt, val = run / "checkpoints" / "last.ckpt", tmp / "data" / "val"
+    with pytest.raises(StcmotError) as refused:
+        track.track(val, ckpt=ckpt, out=tmp_path / "bad", overrides=["model.head_conv=8"])
+    capsys.readouterr()
+    args = ["track", "--ckpt", str(ckpt), "--source", str(val), "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "bad"), "model.head_conv=8"]) == 2
+    assert capsys.readouterr().err == f"stcmot: error: {refused.value.one_line()}\n"
+    assert "model.head_conv: the checkpoint fixes the network" in str(refused.value)
+    assert not (tmp_path / "bad").exists()
+    decode = ["model.decode.score_threshold=0.02", "tracker.track_thresh=0.03"]
+    assert main([*args, "--out", str(tmp_path / "cli"), *decode]) == 0
+    folder = track.track(val, ckpt=ckpt, out=tmp_path / "py", overrides=decode, progress=False)
+    assert folder == tmp_path / "py"
+    cli, py = (
+        (tmp_path / "cli" / "synth_0000.txt").read_bytes(),
+        (folder / "synth_0000.txt").read_bytes(),
+    )
+    assert py == cli and len(py) > 0
+
+
 def test_track_video_outputs(trained, tmp_path):
     import cv2
 
