@@ -126,3 +126,15 @@ def test_import_is_light():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_every_verb_is_one_module_with_its_arguments_and_its_run():
+    import argparse
+    import importlib
+
+    from stcmot.cli import VERBS
+
+    for verb, (module, _) in VERBS.items():
+        mod = importlib.import_module(module)
+        assert callable(mod.add_cli_arguments) and callable(mod.run_cli), verb
+        mod.add_cli_arguments(argparse.ArgumentParser())  # adds to any parser

@@ -1,0 +1,118 @@
+"""The ``stcmot`` command line: ``stcmot <verb> [options] [key=value ...]``.
+
+Every verb is one module with ``add_cli_arguments(parser)`` and ``run_cli(args)`` (the exit
+code), listed in :data:`VERBS`: ``stcmot.cli.fit``, ``.validate`` (validate, test), ``.track``,
+``.export``, ``.listing``, ``.print_recipe``, ``.version`` here, ``stcmot.eval.cli`` and the
+synthetic generator's in their packages. This module composes them and holds the error model.
+Every verb is callable in-process as ``stcmot.cli.main([...])``, which returns the exit code.
+User errors (:class:`~stcmot.errors.StcmotError`, bad arguments) print one line on stderr and
+return 2; ``--debug`` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import os
+import sys
+import warnings
+from collections.abc import Sequence
+
+from stcmot.errors import StcmotError
+
+# verb -> (the module that owns it, its help line); each module defines
+# add_cli_arguments(parser) and run_cli(args) -> exit code
+VERBS = {
+    "fit": ("stcmot.cli.fit", "train a model from a recipe"),
+    "validate": ("stcmot.cli.validate", "run the validation loop of a recipe on a checkpoint"),
+    "test": ("stcmot.cli.validate", "run the test loop of a recipe on a checkpoint"),
+    "track": ("stcmot.cli.track", "track objects in videos, image folders or data sets"),
+    "eval": ("stcmot.eval.cli", "score tracking results with the official protocols"),
+    "export": ("stcmot.cli.export", "export a trained network (ONNX)"),
+    "synth": (
+        "stcmot.data.synth",
+        "write a synthetic UAV data set (JPEG frames + VisDrone annotations)",
+    ),
+    "list": ("stcmot.cli.listing", "list registered plugins or bundled recipes"),
+    "print-recipe": ("stcmot.cli.print_recipe", "print a recipe resolved and validated"),
+    "version": ("stcmot.cli.version", "print versions"),
+}
+_DESCRIBED = ("fit", "validate", "test")  # their --help repeats the help line
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors that raise instead of exiting."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        raise StcmotError(f"{self.prog}: {message} (see {self.prog} --help)")
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--debug", action="store_true", help="show tracebacks for errors")
+
+
+def _verb_module(verb: str):
+    import importlib
+
+    return importlib.import_module(VERBS[verb][0])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every verb."""
+    parser = _Parser(prog="stcmot", description="STCMOT multiple object tracking for UAV video.")
+    _add_common(parser)
+    sub = parser.add_subparsers(dest="verb", metavar="<verb>", parser_class=_Parser)
+    for verb, (_, text) in VERBS.items():
+        p = sub.add_parser(verb, help=text, description=text if verb in _DESCRIBED else None)
+        _add_common(p)
+        _verb_module(verb).add_cli_arguments(p)
+    return parser
+
+
+def _show_warning(default, message, category, filename, lineno, file=None, line=None):
+    """stcmot's own warnings as one ``stcmot: warning: ...`` line; others as Python shows them."""
+    if not category.__module__.startswith("stcmot"):
+        return default(message, category, filename, lineno, file, line)
+    text = " ".join(str(message).split())
+    print(f"stcmot: warning: {text}", file=sys.stderr if file is None else file)
+
+
+def _passive_openmp() -> None:
+    """Let OpenMP's idle threads sleep rather than spin (``OMP_WAIT_POLICY=PASSIVE``) unless the
+    user chose a policy. On a 2-core machine with another process on one core, the spinning
+    threads took the core the work needed: a training step of the ``synthetic`` recipe ran in
+    4.2 s instead of 8.8 to 13.1 s (on a quiet machine sleeping costs 5 %: 2.51 s against
+    2.38 s). Only effective before torch is imported (the CLI's own process)."""
+    if "torch" not in sys.modules:
+        os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit code (0 ok, 2 user error, 130 interrupted)."""
+    _passive_openmp()
+    with warnings.catch_warnings():
+        warnings.showwarning = functools.partial(_show_warning, warnings.showwarning)
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in argv
+    try:
+        parser = build_parser()
+        if not argv:
+            parser.print_help()
+            return 0
+        args = parser.parse_args(argv)
+        if args.verb is None:
+            parser.print_help()
+            return 0
+        return int(_verb_module(args.verb).run_cli(args) or 0)
+    except StcmotError as exc:
+        if debug:
+            raise
+        print(f"stcmot: error: {exc.one_line()}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("stcmot: interrupted", file=sys.stderr)
+        return 130

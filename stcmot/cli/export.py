@@ -1,0 +1,45 @@
+"""``stcmot export``: arguments and the command (the export itself is :mod:`stcmot.export`)."""
+
+from __future__ import annotations
+
+import argparse
+import re
+
+from stcmot.errors import StcmotError
+
+__all__ = ["add_cli_arguments", "run_cli"]
+
+
+def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``stcmot export`` options."""
+    parser.add_argument("--ckpt", required=True, help="trained checkpoint")
+    parser.add_argument("--out", required=True, help="output file")
+    parser.add_argument("--format", choices=("onnx",), default="onnx")
+    parser.add_argument("--input-size", help="HxW, e.g. 608x1088")
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Export to ONNX, check it with onnxruntime when installed, print the file; returns 0.
+
+    Raises:
+        StcmotError: a malformed ``--input-size``, a bad checkpoint, an unexportable network.
+    """
+    from stcmot.export import export_onnx, verify_onnx
+    from stcmot.models import load_model
+
+    size = None
+    if args.input_size:
+        m = re.fullmatch(r"(\d+)x(\d+)", args.input_size)
+        if not m:
+            raise StcmotError(
+                f"--input-size: expected HxW such as 608x1088, got {args.input_size!r}"
+            )
+        size = (int(m.group(1)), int(m.group(2)))
+    net = load_model(args.ckpt)
+    path = export_onnx(net, args.out, input_size=size)
+    diff = verify_onnx(net, path, input_size=size)
+    note = (
+        "" if diff is None else f"; onnxruntime matches PyTorch to {diff:.2e} (max abs difference)"
+    )
+    print(f"wrote {path}{note}")
+    return 0

@@ -1,0 +1,55 @@
+"""``stcmot track``: arguments only; the policy and the run are :func:`stcmot.track.track`."""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["add_cli_arguments", "run_cli"]
+
+
+def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
+    """The ``stcmot track`` options."""
+    parser.add_argument("--recipe", "-r", help="recipe (defaults to the checkpoint's own)")
+    parser.add_argument(
+        "overrides", nargs="*", metavar="key=value", help="recipe/tracker overrides"
+    )
+    parser.add_argument("--ckpt", "--checkpoint", dest="ckpt", help="trained checkpoint")
+    parser.add_argument("--source", help="video file, image folder or data set root")
+    parser.add_argument(
+        "--detections", help="MOTChallenge det.txt file or folder (no model needed)"
+    )
+    parser.add_argument("--tracker", help="tracker name (default: the recipe's)")
+    parser.add_argument("--out", help="folder for <seq>.txt results (default: a new run folder)")
+    parser.add_argument("--format", choices=("visdrone", "mot"), default="visdrone")
+    parser.add_argument(
+        "--video",
+        action="store_true",
+        help="also write <seq>.mp4 (boxes, ids, trails), <seq>_strip.png and <seq>_embeddings.png",
+    )
+    parser.add_argument(
+        "--resume", action="store_true", help="skip sequences whose results are complete"
+    )
+    parser.add_argument("--name", help="run name when --out is not given (default: the recipe's)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run_cli(args: argparse.Namespace) -> int:
+    """Track (:func:`stcmot.track.track`) and print the results folder; returns 0."""
+    from stcmot import track
+
+    folder = track.track(
+        args.source,
+        detections=args.detections,
+        ckpt=args.ckpt,
+        recipe=args.recipe,
+        overrides=args.overrides,
+        tracker=args.tracker,
+        out=args.out,
+        name=args.name,
+        format=args.format,
+        video=args.video,
+        resume=args.resume,
+        progress=not args.no_progress,
+    )
+    print(f"results: {args.out or (folder or 'nothing tracked')}")
+    return 0
