@@ -1,9 +1,11 @@
 """``stcmot track``: run a tracker over videos, image folders, data sets or detection files.
 
-Every frame of a sequence is stepped, from frame 1 to its last frame, including frames with
-no detections (the tracker ages its tracks); one result file per sequence is written
-atomically, so an interrupted run never leaves a half file and ``--resume`` can skip the
-sequences that are done.
+:func:`track` is the whole command (its recipe policy in :func:`tracking_recipe`); the CLI
+only parses arguments for it. :func:`track_and_evaluate` tracks and scores in memory (the
+validation tracking during fit). Every frame of a sequence is stepped, from frame 1 to its
+last frame, including frames with no detections (the tracker ages its tracks); one result
+file per sequence is written atomically, so an interrupted run never leaves a half file and
+``--resume`` can skip the sequences that are done.
 """
 
 from __future__ import annotations

@@ -79,10 +79,9 @@ def _show_warning(default, message, category, filename, lineno, file=None, line=
 
 def _passive_openmp() -> None:
     """Let OpenMP's idle threads sleep rather than spin (``OMP_WAIT_POLICY=PASSIVE``) unless the
-    user chose a policy. On a 2-core machine with another process on one core, the spinning
-    threads took the core the work needed: a training step of the ``synthetic`` recipe ran in
-    4.2 s instead of 8.8 to 13.1 s (on a quiet machine sleeping costs 5 %: 2.51 s against
-    2.38 s). Only effective before torch is imported (the CLI's own process)."""
+    user chose a policy: on a machine shared with another process, spinning threads take the
+    core the work needs (measured in docs/benchmarks.md). Only effective before torch is
+    imported (the CLI's own process)."""
     if "torch" not in sys.modules:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
