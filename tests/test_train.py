@@ -187,6 +187,29 @@ def test_track_from_the_checkpoint_and_eval(trained, capsys):
     assert "OVERALL" in capsys.readouterr().out
 
 
+def test_validation_tracking_is_in_memory_and_scores_as_track_then_eval(trained, tmp_path, capsys):
+    """What fit logs as val/MOTA: the numbers of ``stcmot track`` then ``stcmot eval``, with no
+    result files and nothing printed."""
+    from stcmot import track
+    from stcmot.eval import evaluate
+
+    tmp, run = trained
+    net = load_model(run / "checkpoints" / "last.ckpt")
+    net.configure_decode({"score_threshold": 0.02})  # boxes, though the model is barely trained
+    recipe = dict(net.recipe)
+    spec = {**recipe["tracker"], "track_thresh": 0.03, "new_track_thresh": 0.03}
+    categories = track.categories_of(recipe)
+    val = tmp / "data" / "val"
+    capsys.readouterr()
+    memory = track.track_and_evaluate(net, val, spec, "visdrone", categories=categories)
+    assert capsys.readouterr().err == ""
+    sources = track.model_sources(val)
+    track.run_tracking(sources, spec, tmp_path, net=net, categories=categories, progress=False)
+    files = evaluate(val, tmp_path, "visdrone")
+    assert files.overall.num_pred > 0
+    assert memory.per_unit == files.per_unit and memory.overall == files.overall
+
+
 def test_track_overrides_change_the_decode_not_the_network(trained, tmp_path, capsys):
     tmp, run = trained
     ckpt = str(run / "checkpoints" / "last.ckpt")
@@ -201,6 +224,32 @@ def test_track_overrides_change_the_decode_not_the_network(trained, tmp_path, ca
     err = capsys.readouterr().err
     assert "model.head_conv: the checkpoint fixes the network" in err
     assert not (tmp_path / "bad").exists()
+
+
+def test_python_tracking_gets_the_cli_policy(trained, tmp_path, capsys):
+    """``stcmot.track.track`` refuses a ``model.*`` override exactly as ``stcmot track`` does,
+    and tracks with the checkpoint's own recipe by default."""
+    from stcmot import track
+
+    tmp, run = trained
+    ckpt, val = run / "checkpoints" / "last.ckpt", tmp / "data" / "val"
+    with pytest.raises(StcmotError) as refused:
+        track.track(val, ckpt=ckpt, out=tmp_path / "bad", overrides=["model.head_conv=8"])
+    capsys.readouterr()
+    args = ["track", "--ckpt", str(ckpt), "--source", str(val), "--no-progress"]
+    assert main([*args, "--out", str(tmp_path / "bad"), "model.head_conv=8"]) == 2
+    assert capsys.readouterr().err == f"stcmot: error: {refused.value.one_line()}\n"
+    assert "model.head_conv: the checkpoint fixes the network" in str(refused.value)
+    assert not (tmp_path / "bad").exists()
+    decode = ["model.decode.score_threshold=0.02", "tracker.track_thresh=0.03"]
+    assert main([*args, "--out", str(tmp_path / "cli"), *decode]) == 0
+    folder = track.track(val, ckpt=ckpt, out=tmp_path / "py", overrides=decode, progress=False)
+    assert folder == tmp_path / "py"
+    cli, py = (
+        (tmp_path / "cli" / "synth_0000.txt").read_bytes(),
+        (folder / "synth_0000.txt").read_bytes(),
+    )
+    assert py == cli and len(py) > 0
 
 
 def test_track_video_outputs(trained, tmp_path):
@@ -470,7 +519,7 @@ def test_ema_average_follows_its_recursion():
     # d_n = min(decay, (1 + n) / (10 + n)); BatchNorm's statistics are averaged, its counter not
     from torch.optim.swa_utils import AveragedModel
 
-    from stcmot.train import ema_average
+    from stcmot.callbacks import ema_average
 
     torch.manual_seed(0)
     net = torch.nn.Sequential(torch.nn.Linear(3, 2), torch.nn.BatchNorm1d(2))
