@@ -36,7 +36,7 @@ __all__ = [
     "looks_like_mot",
 ]
 
-# MOT16/17/20 ``gt/gt.txt`` (TrackEval docs/MOTChallenge-format.txt; evaluation.md §3.1).
+# MOT16/17/20 ``gt/gt.txt`` (TrackEval docs/MOTChallenge-format.txt; docs/evaluation.md).
 GT_COLUMNS = ("frame", "id", "left", "top", "width", "height", "flag", "class", "visibility")
 # MOT15 ``gt/gt.txt`` and results: a confidence then world coordinates (-1 in 2D), no class.
 MOT15_COLUMNS = ("frame", "id", "left", "top", "width", "height", "conf", "x", "y", "z")

@@ -33,7 +33,7 @@ __all__ = [
     "looks_like_uavdt",
 ]
 
-# Toolkit README (evaluation.md §2.1). ``_gt.txt`` is the MOT ground truth; in the real files
+# Toolkit README (docs/evaluation.md). ``_gt.txt`` is the MOT ground truth; in the real files
 # score and in_view are always 1 and occlusion always -1.
 GT_COLUMNS = ("frame", "id", "left", "top", "width", "height", "score", "in_view", "occlusion")
 # ``_gt_whole.txt``, the DET ground truth: a superset of ``_gt.txt`` with the category.

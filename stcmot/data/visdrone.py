@@ -53,7 +53,7 @@ CATEGORIES = {
     11: "others",
 }
 # Category 0 (ignored regions) and 11 (others) are neither objects to detect nor to track; the
-# toolkit masks them (evaluation.md §1.1). Their rows have id 0 and may repeat (frame, 0).
+# toolkit masks them (docs/evaluation.md). Their rows have id 0 and may repeat (frame, 0).
 IGNORE_CATEGORIES = (0, 11)
 
 

@@ -1,6 +1,6 @@
 """CLEAR MOT metrics with the MOTChallenge devkit semantics used by the VisDrone and UAVDT toolkits.
 
-The devkit behaviour (evaluation.md §1.3, §5.1), kept on purpose where other implementations
+The devkit behaviour (docs/evaluation.md), kept on purpose where other implementations
 differ:
 
 * a GT-hypothesis pair matched in frame t-1 is kept at t while IoU >= 0.5 (only t-1: not the

@@ -2,7 +2,7 @@
 
 IDTP is the largest total number of frames in which an assigned (GT id, hypothesis id) pair
 overlaps with IoU >= 0.5, over all one-to-one assignments of GT ids to hypothesis ids; it is
-unique whatever the solver's tie-breaks (evaluation.md §3.4). Minimising IDFP + IDFN, as the
+unique whatever the solver's tie-breaks (docs/evaluation.md). Minimising IDFP + IDFN, as the
 devkit's IDmeasures does, is the same problem since IDFN = GT - IDTP and IDFP = PRED - IDTP.
 """
 

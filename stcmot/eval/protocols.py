@@ -38,7 +38,7 @@ __all__ = [
 
 PROTOCOLS = ("visdrone", "uavdt", "mot", "motmetrics")
 DUPLICATES = ("error", "keep-last")
-# Task 4b's evalClassSet (evaluation.md §0): category id -> name, in the toolkit's order of ids.
+# Task 4b's evalClassSet (docs/evaluation.md): category id -> name, in the toolkit's order of ids.
 VISDRONE_CLASSES = {1: "pedestrian", 4: "car", 5: "van", 6: "truck", 9: "bus"}
 VISDRONE_IGNORE = (0, 11)  # ignored regions and "others": masked, never scored
 # MOT16/17 distractors: person_on_vehicle, static_person, distractor, reflection (MOT20 adds 6).
@@ -233,7 +233,7 @@ def visdrone_streams(
     duplicates: str = "error",
     warn: Warn,
 ) -> list[Stream]:
-    """Task 4b units of one sequence (evaluation.md §1.3), one per evaluated class with GT.
+    """Task 4b units of one sequence (docs/evaluation.md), one per evaluated class with GT.
 
     1. GT: the object rows (categories 1..10); the rows of categories 0 and 11 are the ignore
        boxes. GT boxes >= 50 % inside the ignore mask of their frame are dropped.
@@ -287,7 +287,7 @@ def uavdt_ignore_keep(
     """UAVDT's ignore rule: drop a box lying strictly inside an ignore box of its frame.
 
     Strict on all four sides: x > ix, y > iy, x+w < ix+iw, y+h < iy+ih; partial overlap keeps
-    the box (evaluation.md §2.3 step 4).
+    the box (docs/evaluation.md).
 
     Returns:
         (N,) bool, True for the boxes kept.
@@ -312,7 +312,7 @@ def uavdt_ignore_keep(
 
 
 def uavdt_streams(seq: Sequence, res: Results, *, warn: Warn, **_) -> list[Stream]:
-    """The UAVDT unit of one sequence (evaluation.md §2.3).
+    """The UAVDT unit of one sequence (docs/evaluation.md).
 
     1. GT: ``<seq>_gt.txt`` rows with score != 0, class-agnostic.
     2. Results: a repeated (frame, id) is an error (the toolkit's "Invalid submission");
@@ -335,7 +335,7 @@ def mot_distractor_matches(
 
     Per frame, a Hungarian assignment maximising the summed IoU between the results and all
     GT boxes (every class, flag 0 included), with pairs below IoU 0.5 not allowed; results
-    assigned to a distractor are returned (evaluation.md §3.1).
+    assigned to a distractor are returned (docs/evaluation.md).
 
     Returns:
         (N,) bool over the rows of ``res``.

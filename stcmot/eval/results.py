@@ -1,6 +1,6 @@
 """Tracker result files ``<seq>.txt``: reading them with file:line errors, writing them atomically.
 
-Two formats, one row per box (evaluation.md §1.1, §3.1):
+Two formats, one row per box (docs/evaluation.md):
 
 * ``visdrone``: ``frame,id,x,y,w,h,score,category,-1,-1``; the category is required (the
   VisDrone protocol splits by it).
@@ -120,7 +120,7 @@ def read_results(
     Accepted as in the annotation readers: blanks after commas (STCMOT writes ``, 4,-1, -1``),
     CRLF line ends, trailing commas, blank lines, whitespace-separated files. An empty file is
     zero boxes. Rows whose frame is not a whole number >= 1 are dropped with a warning (the
-    official toolkits drop them silently; evaluation.md §5.3).
+    official toolkits drop them silently; docs/evaluation.md).
 
     Args:
         path: the ``<seq>.txt`` file.

@@ -279,7 +279,7 @@ def _geometry(actors: Actors, world: World, camera: Camera, size: tuple[int, int
         )
         covered = _box_sums(cv2.integral((cover > 0).astype(np.uint8)), cb) / area
         covered[actors.elevated[idx]] = 0.0  # nothing is above the elevated road
-        labelled = in_ignore < 0.5  # the toolkit's rule for ignored regions (evaluation.md §0)
+        labelled = in_ignore < 0.5  # the toolkit's rule for ignored regions (docs/evaluation.md)
         idx, cb, covered = idx[labelled], clip[idx[labelled]], covered[labelled]
         visible = 1.0 - covered
         occlusion = np.where(visible > 0.99, 0, np.where(visible >= 0.5, 1, 2))

@@ -12,7 +12,7 @@ from stcmot.backbones import BACKBONES
 from stcmot.backbones.dla import DLABackbone, ModulatedDeformConv2d, fill_up_weights
 from stcmot.errors import StcmotError
 
-H, W = 64, 96  # stack.md 9.2: small multiples of 32
+H, W = 64, 96  # small multiples of 32
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +84,7 @@ def test_dla34_parameter_counts(dla34_dcn):
     def count(m):
         return sum(p.numel() for p in m.parameters())
 
-    # DLA-34 body: 15,229,104 (= timm's dla34 features_only, stack.md 2.1) + 41,728 for the
+    # DLA-34 body: 15,229,104 (= timm's dla34 features_only) + 41,728 for the
     # never-used projections of level3 (64->128: 8192 + 256) and level4 (128->256: 32768 + 512).
     assert count(dla34_dcn.base) == 15_229_104 + 41_728 == 15_270_832
     # DLAUp, by hand: ida_0 (o=256) 1,304,859 proj + 4,096 up + 652,827 node = 1,961,782;

@@ -510,7 +510,7 @@ def test_one_image_suffix_list_for_readers_track_and_eval(tmp_path):
 
 
 # -- real UAVDT ground truth ------------------------------------------------------------------
-EMPTY_IGNORE = {"M0207", "M0210", "M0501", "M0901", "M1202"}  # evaluation.md §2.1
+EMPTY_IGNORE = {"M0207", "M0210", "M0501", "M0901", "M1202"}  # docs/evaluation.md
 
 
 @pytest.mark.integration

@@ -1,5 +1,5 @@
 """The devkit CLEAR matcher: pair search, IoU, matching rules, and parity with TrackEval's CLEAR
-where the semantics agree (evaluation.md §5.2 oracle 2)."""
+where the semantics agree (docs/evaluation.md)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""The synthetic cases S1-S13 of evaluation.md §3.5, each with the official VisDrone toolkit outcome.
+"""The synthetic cases S1-S13 of docs/evaluation.md, each with the official VisDrone toolkit outcome.
 
-Provenance: the "official" column of evaluation.md §3.5 was measured by running the VisDrone
+Provenance: the "official" column of docs/evaluation.md was measured by running the VisDrone
 MOT toolkit (dropObjects, classEval, CLEAR_MOT_HUN, IDmeasures, evaluateBenchmark) under GNU
 Octave 7.3. The set-ups below follow the table's descriptions; cases whose official outcome is
 a crash (S11) test the library's documented choice instead.

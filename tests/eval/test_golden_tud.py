@@ -1,7 +1,7 @@
 """Golden numbers: TUD-Campus and TUD-Stadtmitte against the MATLAB MOTChallenge devkit.
 
 Provenance: the files are ``motmetrics/data/TUD-{Campus,Stadtmitte}/{gt,test}.txt`` from the
-motmetrics 1.4.0 wheel (CEM tracker output). Expected values: evaluation.md §3.3, the devkit
+motmetrics 1.4.0 wheel (CEM tracker output). Expected values: docs/evaluation.md, the devkit
 numbers in cheind/py-motmetrics README ("MOTChallenge compatibility"), re-measured with the
 devkit core under GNU Octave; the combined values and HOTA (TrackEval 1.3.0) from the same
 section. Integers must match exactly, rates to 0.1 (the devkit prints one decimal).
@@ -100,7 +100,7 @@ def test_hota_by_trackeval(tud):
 
 
 def test_trackeval_clear_and_identity_agree_on_tud(tud):
-    # evaluation.md §3.3: TrackEval 1.3.0 gives exactly the devkit numbers on these files.
+    # docs/evaluation.md: TrackEval 1.3.0 gives exactly the devkit numbers on these files.
     pytest.importorskip("trackeval")
     import contextlib
     import io

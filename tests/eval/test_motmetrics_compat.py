@@ -1,7 +1,7 @@
 """The ``motmetrics`` compatibility protocol: motmetrics' accumulator on class-agnostic data.
 
-Expected values: TUD as in test_golden_tud.py (evaluation.md §3.3: motmetrics 1.4.0 gives
-the devkit numbers there); the motmetrics column of evaluation.md §3.5 for S1, S2, S4, S6,
+Expected values: TUD as in test_golden_tud.py (docs/evaluation.md: motmetrics 1.4.0 gives
+the devkit numbers there); the motmetrics column of docs/evaluation.md for S1, S2, S4, S6,
 where it differs from the official toolkit on purpose.
 """
 

@@ -22,7 +22,7 @@ def matlab_round(v):
 
 
 def reference_keep(boxes, ignore, width, height):
-    """A literal pixel version of the toolkit's rule (evaluation.md §1.3 step 2), 1-based."""
+    """A literal pixel version of the toolkit's rule (docs/evaluation.md), 1-based."""
     mask = np.zeros((height + 1, width + 1))  # row/column 0 unused (zero)
     for x, y, w, h in np.maximum(matlab_round(np.asarray(ignore, float)), 1).astype(int):
         mask[y : min(height, y + h) + 1, x : min(width, x + w) + 1] = 1
@@ -400,7 +400,7 @@ def test_uavdt_p1_against_trackeval(uavdt_root):
 
 # -- VisDrone layout end to end (generated data) -------------------------------------------------
 def test_visdrone_gt_as_results_on_synthetic_split(tmp_path):
-    """evaluation.md §5.2 oracle 5 on generated VisDrone data with ignored regions: the GT
+    """docs/evaluation.md on generated VisDrone data with ignored regions: the GT
     copied as results (category 0 rows, with their repeated id 0, included) scores 100 in
     every class, because boxes in the ignore mask are removed from both sides."""
     from stcmot.data import load_sequences
