@@ -3,24 +3,15 @@ BYTETracker of ifzhang/ByteTrack (``mode="iou"``), vectorized over tracks and de
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
-from stcmot.trackers import TRACKERS, matching
+from stcmot.trackers import TRACKERS
 from stcmot.trackers.base import Tracker, Tracks, TrackStore
 from stcmot.trackers.cmc import warp_states
 from stcmot.trackers.kalman import XYAHKalmanFilter, xyah_to_xyxy, xyxy_to_xyah
-from stcmot.trackers.matching import (
-    candidate_pairs,
-    cosine_distance,
-    dense_assignment,
-    iou_matrix,
-    iou_pairs,
-    sparse_assignment,
-)
+from stcmot.trackers.matching import PairwiseIoU, assign, cosine_distance
 
 __all__ = ["ByteTrack"]
 
@@ -31,7 +22,6 @@ TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
 # next frame and counts as lost in the duplicate check. A track re-found that way is in the
 # removed list for good: the next time it is lost it is dropped at once.
 EXPIRED = 3
-DENSE_FRAME = 1 << 15  # frames with up to this many track-detection pairs: one dense IoU matrix
 
 # Defaults per mode. iou: ifzhang/ByteTrack BYTETracker and its demo arguments; reid: the STCMOT
 # (= FairMOT/MCMOT byte) tracker, official-code.md 5.3 and rows 31-34 of the decision table.
@@ -212,41 +202,6 @@ class ByteTrack(Tracker):
             feat=np.zeros((0, 0), np.float32),  # (T, D) smoothed embedding (reid mode)
         )
 
-    def _iou_cost(self, a, b, scores=None):
-        """cost_block for candidate_pairs: ``1 - IoU`` (times the detection score if given)."""
-        plus = self.iou_plus_one
-
-        def block(r0, r1):
-            iou = iou_matrix(a[r0:r1], b, plus_one=plus)  # (r, M)
-            return 1.0 - (iou if scores is None else iou * scores[None, :])
-
-        return block
-
-    def _match(self, cost_block, n_rows, n_cols, thresh):
-        if not n_rows or not n_cols:
-            return np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols)
-        if n_rows * n_cols <= matching.DENSE_LIMIT:  # one block: no candidate triples
-            return dense_assignment(cost_block(0, n_rows), thresh)
-        r, c, v = candidate_pairs(n_rows, n_cols, cost_block, thresh)
-        return sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh)
-
-    def _iou_match(
-        self, frame: _Frame, rows: np.ndarray, cols: np.ndarray, thresh: float, fuse: bool
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Match pool rows to detection rows on ``1 - IoU`` (``1 - IoU * score`` if fuse)."""
-        scores = frame.scores[cols] if fuse else None
-        if not len(rows) or not len(cols):
-            return np.zeros((0, 2), np.int64), np.arange(len(rows)), np.arange(len(cols))
-        if frame.iou is not None:  # a small frame: the IoU of every pair is already there
-            iou = frame.iou[rows[:, None], cols]
-            return dense_assignment(1.0 - (iou if scores is None else iou * scores), thresh)
-        if frame.pairs is not None and thresh <= 1.0:  # a pair without overlap costs 1
-            matched = _sparse_match(frame, rows, cols, scores, thresh)
-            if matched is not None:
-                return matched
-        cost = self._iou_cost(frame.track_boxes[rows], frame.boxes[cols], scores)
-        return self._match(cost, len(rows), len(cols), thresh)
-
     def _update_matched(self, pool, rows, det_rows, dets, meas):
         """Kalman update (ByteTrack ``update``/``re_activate``) of pool rows with detections."""
         if len(rows) == 0:
@@ -297,11 +252,9 @@ class ByteTrack(Tracker):
             pool["mean"][strack_pool], pool["cov"][strack_pool] = self.kf.predict(mean, cov)
         if warp is not None and len(pool):
             pool["mean"], pool["cov"] = warp_states(pool["mean"], pool["cov"], warp, "xyah")
-        frame = _Frame(xyah_to_xyxy(pool["mean"]), boxes, scores)
-        if len(pool) * len(dets) <= DENSE_FRAME:
-            frame.iou = iou_matrix(frame.track_boxes, frame.boxes, plus_one=self.iou_plus_one)
-        else:  # the overlapping pairs only (None if too many: then costs in blocks per stage)
-            frame.pairs = iou_pairs(frame.track_boxes, frame.boxes, plus_one=self.iou_plus_one)
+        # The IoU of every predicted track with every detection, shared by the stages below.
+        iou = PairwiseIoU(xyah_to_xyxy(pool["mean"]), boxes, plus_one=self.iou_plus_one)
+        fuse = self.mode == "iou" and not self.mot20  # iou mode: 1 - IoU * score
 
         # The stages below only read the predicted states: the Kalman updates of all matched
         # tracks (disjoint rows) are applied together at the end.
@@ -309,12 +262,12 @@ class ByteTrack(Tracker):
 
         # Stage 1: high-score detections vs tracked + lost tracks.
         if self.mode == "iou":
-            m, u_trk, u_det = self._iou_match(
-                frame, strack_pool, high, self.match_thresh, fuse=not self.mot20
+            m, u_trk, u_det = iou.assign(
+                strack_pool, high, self.match_thresh, scores[high] if fuse else None
             )
         else:
             cost = self._embedding_cost(pool, strack_pool, dets, meas, high)
-            m, u_trk, u_det = self._match(cost, len(strack_pool), len(high), self.match_thresh)
+            m, u_trk, u_det = assign(cost, self.match_thresh, (len(strack_pool), len(high)))
         matched_rows.append(strack_pool[m[:, 0]])
         matched_dets.append(high[m[:, 1]])
         r_tracked = strack_pool[u_trk]
@@ -325,7 +278,7 @@ class ByteTrack(Tracker):
 
         if self.mode == "reid":
             # Stage 2: remaining high detections vs remaining tracked tracks, 1 - IoU.
-            m, u_trk, u_det = self._iou_match(frame, r_tracked, r_high, self.iou_thresh, False)
+            m, u_trk, u_det = iou.assign(r_tracked, r_high, self.iou_thresh)
             matched_rows.append(r_tracked[m[:, 0]])
             matched_dets.append(r_high[m[:, 1]])
             r_tracked, r_high = r_tracked[u_trk], r_high[u_det]
@@ -333,7 +286,7 @@ class ByteTrack(Tracker):
         # Low-score stage (BYTE): low detections vs the still unmatched tracked tracks (and,
         # with low_match_lost, the lost ones, in pool order).
         rows = np.sort(np.concatenate([r_tracked, r_lost])) if self.low_match_lost else r_tracked
-        m, u_trk, _ = self._iou_match(frame, rows, low, self.low_match_thresh, False)
+        m, u_trk, _ = iou.assign(rows, low, self.low_match_thresh)
         matched_rows.append(rows[m[:, 0]])
         matched_dets.append(low[m[:, 1]])
         unmatched = rows[u_trk]
@@ -342,8 +295,9 @@ class ByteTrack(Tracker):
         pool["state"][unmatched] = LOST  # unmatched low detections are dropped
 
         # Unconfirmed tracks (seen once) vs the remaining high detections.
-        fuse = self.mode == "iou" and not self.mot20
-        m, u_unc, u_det = self._iou_match(frame, unconfirmed, r_high, self.unconfirmed_thresh, fuse)
+        m, u_unc, u_det = iou.assign(
+            unconfirmed, r_high, self.unconfirmed_thresh, scores[r_high] if fuse else None
+        )
         matched_rows.append(unconfirmed[m[:, 0]])
         matched_dets.append(r_high[m[:, 1]])
         self._update_matched(
@@ -429,20 +383,7 @@ class ByteTrack(Tracker):
         lost = (state >= LOST).nonzero()[0]
         if not len(tracked) or not len(lost):
             return b
-        cap, r = matching.MAX_PER_ROW, None
-        if len(tracked) * len(lost) <= matching.DENSE_LIMIT and len(lost) <= cap:
-            iou = iou_matrix(b[tracked], b[lost], plus_one=self.iou_plus_one)
-            r, c = np.nonzero(1.0 - iou < 0.15)
-        elif (pairs := iou_pairs(b[tracked], b[lost], plus_one=self.iou_plus_one)) is not None:
-            r, c, iou = pairs
-            dup = 1.0 - iou < 0.15
-            r, c = r[dup], c[dup]
-            if len(r) and np.bincount(r).max() > cap:  # candidate_pairs keeps a row's cheapest
-                r = None
-        if r is None:
-            r, c, _ = candidate_pairs(
-                len(tracked), len(lost), self._iou_cost(b[tracked], b[lost]), 0.15
-            )
+        r, c, _ = PairwiseIoU(b[tracked], b[lost], plus_one=self.iou_plus_one).candidates(0.15)
         if not len(r):
             return b
         p, q = tracked[r], lost[c]
@@ -452,42 +393,6 @@ class ByteTrack(Tracker):
         keep[drop] = False
         pool.keep(keep)
         return b[keep]
-
-
-@dataclass
-class _Frame:
-    """One frame's association inputs: predicted track boxes (T, 4) and detection boxes (N, 4),
-    float64, detection scores (N,); the (T, N) IoU of a small frame (``DENSE_FRAME`` pairs at
-    most), else the overlapping pairs (:func:`~stcmot.trackers.matching.iou_pairs`; None if
-    too many: the stages then compute their costs in blocks)."""
-
-    track_boxes: np.ndarray
-    boxes: np.ndarray
-    scores: np.ndarray
-    iou: np.ndarray | None = None
-    pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # iou_pairs(), large frames
-
-
-def _sparse_match(
-    frame: _Frame, rows: np.ndarray, cols: np.ndarray, scores: np.ndarray | None, thresh: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """A stage's assignment from the frame's overlapping pairs: the candidates (and order) of
-    candidate_pairs, or None when a row has more than MAX_PER_ROW of them (candidate_pairs
-    keeps its cheapest: the caller takes that path)."""
-    r, c, iou = frame.pairs
-    row_at = np.full(len(frame.track_boxes), -1)
-    row_at[rows] = np.arange(len(rows))
-    col_at = np.full(len(frame.boxes), -1)
-    col_at[cols] = np.arange(len(cols))
-    lr, lc = row_at[r], col_at[c]  # rows and cols ascending: still row-major
-    sel = (lr >= 0) & (lc >= 0)
-    lr, lc, iou = lr[sel], lc[sel], iou[sel]
-    cost = 1.0 - (iou if scores is None else iou * scores[lc])
-    ok = cost < thresh
-    lr, lc, cost = lr[ok], lc[ok], cost[ok]
-    if len(lr) and np.bincount(lr).max() > matching.MAX_PER_ROW:
-        return None
-    return sparse_assignment(lr, lc, cost, (len(rows), len(cols)), fill=thresh)
 
 
 def _normalise(x: np.ndarray) -> np.ndarray:

@@ -1,4 +1,10 @@
-"""Association costs (IoU, cosine, gated Mahalanobis) and assignment with a cost limit.
+"""Association: costs (IoU, cosine) and the cost-limited assignment, behind two entry points.
+
+A tracker calls :func:`assign` (any cost: a matrix, or a function giving rows of it) or
+:class:`PairwiseIoU` (the IoU of a frame's tracks and detections, computed once and shared by
+every stage). Both hide the one speed switch of this module: a problem with up to
+:data:`DENSE_PAIRS` pairs computes every cost at once; a larger one only the pairs that can
+match. The two paths give the same assignment.
 
 Costs are computed in row blocks of at most ``BLOCK`` entries and kept only where they can
 match (cost below the threshold), so a frame with 10,000 tracks and 10,000 boxes never holds a
@@ -16,6 +22,7 @@ with scipy's sparse LAPJVsp (``min_weight_full_bipartite_matching``) instead of 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
@@ -23,6 +30,11 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components, min_weight_full_bipartite_matching
 
 __all__ = [
+    "Assignment",
+    "assign",
+    "PairwiseIoU",
+    "iou_cost",
+    "DENSE_PAIRS",
     "BLOCK",
     "DENSE_LIMIT",
     "MAX_PER_ROW",
@@ -38,6 +50,228 @@ __all__ = [
 BLOCK = 1 << 20  # cost entries per block (8 MiB of float64)
 DENSE_LIMIT = 1 << 16  # larger candidate sub-problems: connected components, then sparse
 MAX_PER_ROW = 64  # candidates kept per row (its cheapest): memory stays O(rows * MAX_PER_ROW)
+# The dense/sparse switch of assign() and PairwiseIoU: problems (rows x cols pairs) up to this
+# size compute every cost in one matrix; larger ones list only the pairs that can match.
+DENSE_PAIRS = 1 << 15
+
+CostBlock = Callable[[int, int], np.ndarray]  # (r0, r1) -> (r1 - r0, n_cols) costs of rows r0:r1
+
+
+class Assignment(NamedTuple):
+    """The result of an assignment; unpacks as ``matches, unmatched_rows, unmatched_cols``.
+
+    Attributes:
+        matches: (K, 2) int64 ``(row, col)`` pairs, sorted by row.
+        unmatched_rows: (R - K,) int64 rows without a partner, ascending.
+        unmatched_cols: (C - K,) int64 columns without a partner, ascending.
+    """
+
+    matches: np.ndarray
+    unmatched_rows: np.ndarray
+    unmatched_cols: np.ndarray
+
+
+def _no_match(n_rows: int, n_cols: int) -> Assignment:
+    return Assignment(np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols))
+
+
+def assign(
+    cost: np.ndarray | CostBlock, thresh: float, shape: tuple[int, int] | None = None
+) -> Assignment:
+    """The minimum-cost assignment in which a pair with ``cost >= thresh`` never matches.
+
+    Leaving a row and a column unmatched costs ``thresh`` in total, so a pair is taken only if
+    it lowers the total: the optimum of the official trackers' ``lap.lapjv(cost,
+    extend_cost=True, cost_limit=thresh)``. NaN and inf costs never match.
+
+    Args:
+        cost: the (R, C) cost matrix, or ``cost(r0, r1)`` giving the (r1 - r0, C) costs of rows
+            r0:r1 (then ``shape`` is required). A function is called once for all rows when
+            ``R * C <= DENSE_PAIRS``, else in row blocks of which only the candidates (cost
+            below ``thresh``, at most :data:`MAX_PER_ROW` a row) are kept: a frame of 10,000
+            tracks and boxes never holds the dense matrix.
+        thresh: the cost limit.
+        shape: ``(R, C)``, for a cost function.
+
+    Returns:
+        The :class:`Assignment`.
+    """
+    if callable(cost):
+        if shape is None:
+            raise TypeError("assign(cost_function, thresh, shape): shape is required")
+        n_rows, n_cols = shape
+        if not n_rows or not n_cols:
+            return _no_match(n_rows, n_cols)
+        if n_rows * n_cols <= DENSE_PAIRS:  # one block: no candidate triples
+            return Assignment(*dense_assignment(cost(0, n_rows), thresh))
+        r, c, v = candidate_pairs(n_rows, n_cols, cost, thresh)
+        return Assignment(*sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh))
+    cost = np.asarray(cost, dtype=np.float64)
+    if not cost.size:
+        return _no_match(*cost.shape)
+    return Assignment(*dense_assignment(cost, thresh))
+
+
+def iou_cost(
+    a: np.ndarray, b: np.ndarray, plus_one: bool = False, scores: np.ndarray | None = None
+) -> CostBlock:
+    """The cost function ``1 - IoU`` (``1 - IoU * score`` with the (M,) detection scores) of
+    boxes a (N, 4) and b (M, 4), rows of a, for :func:`assign` and :func:`candidate_pairs`."""
+
+    def block(r0: int, r1: int) -> np.ndarray:
+        iou = iou_matrix(a[r0:r1], b, plus_one=plus_one)  # (r, M)
+        return 1.0 - (iou if scores is None else iou * scores[None, :])
+
+    return block
+
+
+class PairwiseIoU:
+    """The IoU of boxes a (T, 4) and b (N, 4) (tracks and detections of one frame), computed once.
+
+    A small problem (``T * N <= DENSE_PAIRS``) holds the (T, N) matrix; a large one the
+    overlapping pairs only (:func:`iou_pairs`), or nothing when even those are too many (then
+    each call computes its costs in row blocks). Every method gives the same result on each
+    path. Costs are ``1 - IoU``, or ``1 - IoU * score`` with per-column scores.
+
+    Args:
+        a: (T, 4) ``x1, y1, x2, y2`` boxes, the rows.
+        b: (N, 4) boxes, the columns.
+        plus_one: the ``cython_bbox`` +1 pixel convention (see :func:`iou_matrix`).
+    """
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> None:
+        self.a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
+        self.b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+        self.plus_one = bool(plus_one)
+        self.matrix: np.ndarray | None = None  # (T, N), small problems
+        self.pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # large ones
+        if len(self.a) * len(self.b) <= DENSE_PAIRS:
+            self.matrix = iou_matrix(self.a, self.b, plus_one=self.plus_one)
+        else:  # None if too many: then costs in blocks
+            self.pairs = iou_pairs(self.a, self.b, plus_one=self.plus_one)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return len(self.a), len(self.b)
+
+    def assign(
+        self,
+        rows: np.ndarray | None,
+        cols: np.ndarray | None,
+        thresh: float,
+        scores: np.ndarray | None = None,
+    ) -> Assignment:
+        """:func:`assign` of the rows ``rows`` to the columns ``cols`` (None: all), on the
+        cost ``1 - IoU`` (``1 - IoU * score`` with ``scores`` (len(cols),)).
+
+        Returns:
+            The :class:`Assignment`, in positions of ``rows`` and ``cols``.
+        """
+        rows, cols = self._select(rows, cols)
+        if not len(rows) or not len(cols):
+            return _no_match(len(rows), len(cols))
+        if self.matrix is not None:  # the IoU of every pair is already there
+            iou = self.matrix[rows[:, None], cols]
+            return Assignment(
+                *dense_assignment(1.0 - (iou if scores is None else iou * scores), thresh)
+            )
+        found = self._sparse_candidates(rows, cols, thresh, scores)
+        if found is not None:
+            r, c, cost = found
+            return Assignment(*sparse_assignment(r, c, cost, (len(rows), len(cols)), fill=thresh))
+        cost = iou_cost(self.a[rows], self.b[cols], self.plus_one, scores)
+        return assign(cost, thresh, (len(rows), len(cols)))
+
+    def candidates(
+        self,
+        thresh: float,
+        rows: np.ndarray | None = None,
+        cols: np.ndarray | None = None,
+        scores: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The pairs with cost below ``thresh``, as :func:`candidate_pairs` lists them.
+
+        Returns:
+            ``(r, c, cost)``: (K,) int64 positions in ``rows`` and ``cols``, (K,) float64
+            costs, row-major; at most :data:`MAX_PER_ROW` a row (its cheapest).
+        """
+        rows, cols = self._select(rows, cols)
+        n_rows, n_cols = len(rows), len(cols)
+        if self.matrix is not None:
+            iou = self.matrix if self._all(rows, cols) else self.matrix[rows[:, None], cols]
+            cost = 1.0 - (iou if scores is None else iou * scores)
+            if n_cols <= MAX_PER_ROW:  # no row can be crowded: every candidate
+                r, c = np.nonzero(cost < thresh)
+                return r.astype(np.int64), c.astype(np.int64), cost[r, c]
+            return candidate_pairs(n_rows, n_cols, lambda r0, r1: cost[r0:r1], thresh)
+        found = self._sparse_candidates(rows, cols, thresh, scores)
+        if found is not None:
+            return found
+        cost_fn = iou_cost(self.a[rows], self.b[cols], self.plus_one, scores)
+        return candidate_pairs(n_rows, n_cols, cost_fn, thresh)
+
+    def overlaps(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every pair with IoU > 0 and its IoU, at most :data:`MAX_PER_ROW` a row (its largest).
+
+        Returns:
+            ``(r, c, iou)``: (K,) int64 rows and columns, (K,) float64 IoU, row-major.
+        """
+        n_rows, n_cols = self.shape
+        pairs = self.pairs
+        if pairs is not None and (
+            not len(pairs[0]) or np.bincount(pairs[0]).max() <= MAX_PER_ROW
+        ):  # the overlapping pairs directly (candidate_pairs' cap not reached)
+            return pairs
+        if self.matrix is not None:
+            neg = -self.matrix
+
+            def neg_iou(r0, r1):
+                return neg[r0:r1]
+
+        else:
+
+            def neg_iou(r0, r1):
+                return -iou_matrix(self.a[r0:r1], self.b, plus_one=self.plus_one)
+
+        r, c, v = candidate_pairs(n_rows, n_cols, neg_iou, 0.0)  # -IoU < 0: IoU > 0
+        return r, c, -v
+
+    # -- helpers ------------------------------------------------------------------------------
+    def _select(self, rows, cols) -> tuple[np.ndarray, np.ndarray]:
+        n_rows, n_cols = self.shape
+        rows = np.arange(n_rows) if rows is None else np.asarray(rows, np.int64)
+        cols = np.arange(n_cols) if cols is None else np.asarray(cols, np.int64)
+        return rows, cols
+
+    def _all(self, rows: np.ndarray, cols: np.ndarray) -> bool:
+        n_rows, n_cols = self.shape
+        return (
+            len(rows) == n_rows
+            and len(cols) == n_cols
+            and (rows == np.arange(n_rows)).all()
+            and (cols == np.arange(n_cols)).all()
+        )
+
+    def _sparse_candidates(self, rows, cols, thresh, scores):
+        """The candidates from the overlapping pairs, or None when those are not there, a pair
+        without overlap could match (``thresh > 1``), or a row has more than MAX_PER_ROW
+        (candidate_pairs keeps its cheapest: the caller computes the costs in blocks)."""
+        if self.pairs is None or thresh > 1.0:  # a pair without overlap costs 1
+            return None
+        r, c, iou = self.pairs
+        row_at = np.full(len(self.a), -1)
+        row_at[rows] = np.arange(len(rows))
+        col_at = np.full(len(self.b), -1)
+        col_at[cols] = np.arange(len(cols))
+        lr, lc = row_at[r], col_at[c]  # rows and cols ascending: still row-major
+        sel = (lr >= 0) & (lc >= 0)
+        lr, lc, iou = lr[sel], lc[sel], iou[sel]
+        cost = 1.0 - (iou if scores is None else iou * scores[lc])
+        ok = cost < thresh
+        lr, lc, cost = lr[ok], lc[ok], cost[ok]
+        if len(lr) and np.bincount(lr).max() > MAX_PER_ROW:
+            return None
+        return lr.astype(np.int64), lc.astype(np.int64), cost
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> np.ndarray:

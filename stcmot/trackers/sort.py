@@ -7,15 +7,13 @@ import numpy as np
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
-from stcmot.trackers import TRACKERS, matching
+from stcmot.trackers import TRACKERS
 from stcmot.trackers.base import Tracker, Tracks, TrackStore
 from stcmot.trackers.cmc import warp_states
 from stcmot.trackers.kalman import XYSRKalmanFilter, xysr_to_xyxy, xyxy_to_xysr
-from stcmot.trackers.matching import candidate_pairs, iou_matrix, iou_pairs, sparse_assignment
+from stcmot.trackers.matching import PairwiseIoU, sparse_assignment
 
 __all__ = ["Sort"]
-
-DENSE_FRAME = 1 << 15  # larger frames (detection-track pairs): the overlapping pairs only
 
 
 @TRACKERS.register("sort")
@@ -93,19 +91,8 @@ class Sort(Tracker):
         threshold are dropped (the published algorithm, including its shortcut).
         """
         nd, nt = len(det_boxes), len(trk_boxes)
-
-        def neg_iou(r0, r1):
-            return -iou_matrix(det_boxes[r0:r1], trk_boxes)
-
-        pairs = iou_pairs(det_boxes, trk_boxes) if nd * nt > DENSE_FRAME else None
-        if pairs is not None and (
-            not len(pairs[0]) or np.bincount(pairs[0]).max() <= matching.MAX_PER_ROW
-        ):  # a large frame: its overlapping pairs directly (candidate_pairs' cap not reached)
-            r, c, iou = pairs
-            v = -iou
-        else:
-            r, c, v = candidate_pairs(nd, nt, neg_iou, 0.0)  # pairs with IoU > 0
-            iou = -v
+        r, c, iou = PairwiseIoU(det_boxes, trk_boxes).overlaps()  # the pairs with IoU > 0
+        v = -iou  # the solver maximises the total IoU
         above = iou > self.iou_threshold
         if (
             above.any()

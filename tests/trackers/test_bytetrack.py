@@ -348,9 +348,9 @@ def test_low_match_lost_refinds_a_lost_track_with_a_low_score_box(mode):
 @pytest.mark.parametrize("dense_frame", [0, 1 << 30])
 def test_iou_mode_matches_reference_on_either_frame_path(dense_frame, monkeypatch):
     """Large frames use the overlapping pairs (iou_pairs), small ones one dense IoU matrix."""
-    from stcmot.trackers import bytetrack
+    from stcmot.trackers import matching
 
-    monkeypatch.setattr(bytetrack, "DENSE_FRAME", dense_frame)
+    monkeypatch.setattr(matching, "DENSE_PAIRS", dense_frame)
     frames = synthetic_detections(120, 15, seed=11)
     assert _compare(frames, {}, {}) > 300
     assert _compare(frames, {"low_match_lost": True}, {"low_match_lost": True}) > 300

@@ -167,9 +167,9 @@ def test_sort_matches_reference_synthetic(kwargs):
 
 def test_sort_matches_reference_on_the_overlapping_pairs_path(monkeypatch):
     """Large frames take iou_pairs instead of blocks of iou_matrix: the same association."""
-    from stcmot.trackers import sort
+    from stcmot.trackers import matching
 
-    monkeypatch.setattr(sort, "DENSE_FRAME", 0)
+    monkeypatch.setattr(matching, "DENSE_PAIRS", 0)
     assert _compare(synthetic_detections(120, 15, seed=5)) > 200
     assert _compare(synthetic_detections(120, 15, seed=6), max_age=10, min_hits=2) > 200
 
