@@ -3,15 +3,26 @@
 
 from __future__ import annotations
 
+import dataclasses
+import inspect
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
 
-__all__ = ["Tracker", "Tracks", "TrackStore", "InvalidDetectionsWarning", "as_detections"]
+__all__ = [
+    "Tracker",
+    "TrackerOptions",
+    "Tracks",
+    "TrackStore",
+    "InvalidDetectionsWarning",
+    "as_detections",
+]
 
 
 _F32_MAX = float(np.finfo(np.float32).max)
@@ -181,11 +192,11 @@ class TrackStore:
         self._cols = {k: v[index] for k, v in self._cols.items()}
 
 
-class Tracker:
-    """Base class of every tracker: one interface, per-class pools, per-instance ids.
-
-    A subclass implements :meth:`_new_pool` (an empty :class:`TrackStore`) and :meth:`_step`
-    (one frame for one pool); it may override :meth:`_validate`.
+@dataclass(frozen=True)
+class TrackerOptions:
+    """The options every tracker has, declared once: a tracker's ``__init__`` takes them as
+    ``**options`` and passes them to ``super().__init__``; its signature lists them (see
+    :class:`Tracker`), so recipes and ``tracker.k=v`` overrides are checked against them.
 
     Args:
         per_class: one independent track pool per class (a detection is only associated with
@@ -194,7 +205,7 @@ class Tracker:
         cmc: camera motion compensation, ``"none"`` (default), ``"sparse"`` or ``"ecc"`` (see
             :mod:`stcmot.trackers.cmc`), a dict of :class:`~stcmot.trackers.cmc.CameraMotion`
             arguments, or an object with ``estimate(frame, boxes)`` and ``reset()``. Needs the
-            frame in :meth:`update`.
+            frame in :meth:`Tracker.update`.
         min_box_area: report only tracks with box area > this (pixels^2); None: all. Filters
             the output only (official STCMOT/FairMOT writers use 200; MOT17 ByteTrack 100).
         max_aspect_ratio: report only tracks with width/height <= this; None: all (ByteTrack's
@@ -206,29 +217,98 @@ class Tracker:
             every flip as a miss and a false positive). Needs ``per_class=False``.
     """
 
-    state_layout = "xyah"  # the Kalman state layout warped by CMC
+    per_class: bool = False
+    cmc: Any = "none"
+    min_box_area: float | None = None
+    max_aspect_ratio: float | None = None
+    class_vote: bool = False
 
-    def __init__(
-        self,
-        *,
-        per_class: bool = False,
-        cmc="none",
-        min_box_area: float | None = None,
-        max_aspect_ratio: float | None = None,
-        class_vote: bool = False,
-    ) -> None:
-        from stcmot.trackers.cmc import make_cmc
-
-        if class_vote and per_class:
+    def __post_init__(self) -> None:
+        if self.class_vote and self.per_class:
             raise StcmotError(
                 "class_vote needs one pool for all classes (per_class=False): with per-class "
                 "pools a track only ever sees one class"
             )
-        self.per_class = bool(per_class)
-        self.class_vote = bool(class_vote)
-        self.cmc = make_cmc(cmc)
-        self.min_box_area = min_box_area
-        self.max_aspect_ratio = max_aspect_ratio
+
+
+def _with_options(init: Callable[..., None]) -> None:
+    """Show the :class:`TrackerOptions` in the signature of an ``__init__`` that takes them as
+    ``**options``: keyword-only parameters with their defaults, in place of ``**options``, so
+    that ``inspect.signature(cls)`` (the registry's parameter check and did-you-mean, IDE help)
+    lists every option, the tracker's own and the base ones."""
+    sig = inspect.signature(init)
+    params = list(sig.parameters.values())
+    var = [p for p in params if p.kind is inspect.Parameter.VAR_KEYWORD]
+    if not var:  # the tracker declares (or ignores) the options itself
+        return
+    fields = dataclasses.fields(TrackerOptions)
+    clash = sorted({f.name for f in fields} & set(sig.parameters))
+    if clash:
+        raise TypeError(
+            f"{init.__qualname__} declares the base option(s) {', '.join(clash)}: take them "
+            "through **options (TrackerOptions) instead"
+        )
+    base = [
+        inspect.Parameter(
+            f.name, inspect.Parameter.KEYWORD_ONLY, default=f.default, annotation=f.type
+        )
+        for f in fields
+    ]
+    init.__signature__ = sig.replace(parameters=[p for p in params if p not in var] + base)
+
+
+class Tracker:
+    """Base class of every tracker: one interface, per-class pools, per-instance ids.
+
+    **The subclass contract.** A tracker is a subclass registered with
+    ``@TRACKERS.register("name")`` in one module of ``stcmot/trackers/`` (found there by
+    itself) or of a package that declares an entry point. It implements:
+
+    * ``__init__(self, <own options with defaults>, **options)``: store its own options
+      (validated: raise :class:`~stcmot.errors.StcmotError` on a bad value) and call
+      ``super().__init__(**options)`` with the :class:`TrackerOptions`, declared once there.
+      The signature then lists every option, own and base, for recipes and the CLI.
+    * :meth:`_new_pool`: an empty :class:`TrackStore`, one column per piece of track state.
+    * :meth:`_step` ``(pool, dets, warp) -> Tracks``: one frame for one pool. ``dets`` are
+      this pool's valid detections; ``Tracks.det_index`` indexes them; new ids come from
+      :meth:`_new_ids`; ``warp`` is the (2, 3) camera motion of this frame or None (apply it
+      to the states with :func:`~stcmot.trackers.cmc.warp_states`).
+    * optionally :meth:`_validate` (refuse detections it cannot use, e.g. no embeddings),
+      :attr:`state_layout`, and :meth:`reset` (call ``super().reset()``) for state outside
+      the pools.
+
+    The base gives: :meth:`update` (input checks and the drop policy of
+    :func:`as_detections`, the frame counter ``frame_id``, camera motion, the per-class pools
+    with ids unique across classes, ``det_index`` mapped back to input rows, ``class_vote``,
+    the output filters, tracks sorted by id), :meth:`reset` (frame 1, id 1, no tracks), per-
+    instance ids (:meth:`_new_ids`; two instances never share a counter), :attr:`num_tracks`.
+    Association goes through :mod:`stcmot.trackers.matching` (:func:`~.matching.assign`,
+    :class:`~.matching.PairwiseIoU`), which hides the dense/sparse speed switch.
+
+    Args:
+        **options: the :class:`TrackerOptions` (``per_class``, ``cmc``, ``min_box_area``,
+            ``max_aspect_ratio``, ``class_vote``).
+    """
+
+    state_layout = "xyah"  # the Kalman state layout warped by CMC
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "__init__" in cls.__dict__:
+            _with_options(cls.__init__)
+
+    def __init__(self, **options: Any) -> None:
+        from stcmot.trackers.cmc import make_cmc
+
+        unknown = sorted(set(options) - {f.name for f in dataclasses.fields(TrackerOptions)})
+        if unknown:
+            raise TypeError(f"{type(self).__name__}() has no option {unknown[0]!r}")
+        self.options = TrackerOptions(**options)
+        self.per_class = bool(self.options.per_class)
+        self.class_vote = bool(self.options.class_vote)
+        self.cmc = make_cmc(self.options.cmc)
+        self.min_box_area = self.options.min_box_area
+        self.max_aspect_ratio = self.options.max_aspect_ratio
         self.reset()
 
     # -- public contract ----------------------------------------------------------------------
@@ -361,3 +441,6 @@ class Tracker:
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(frame_id={self.frame_id}, tracks={self.num_tracks})"
+
+
+_with_options(Tracker.__init__)

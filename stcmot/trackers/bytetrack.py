@@ -3,6 +3,8 @@ BYTETracker of ifzhang/ByteTrack (``mode="iou"``), vectorized over tracks and de
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from stcmot.detections import Detections
@@ -88,8 +90,8 @@ class ByteTrack(Tracker):
         iou_plus_one: IoU with ``cython_bbox``'s +1 pixel convention, as both official codes.
         output_box: ``"kalman"`` (the filtered state, official) or ``"detection"`` (the
             matched input box).
-        per_class, cmc, min_box_area, max_aspect_ratio, class_vote: see
-            :class:`~stcmot.trackers.Tracker`.
+        **options: the options every tracker has (``per_class``, ``cmc``, ``min_box_area``,
+            ``max_aspect_ratio``, ``class_vote``): :class:`~stcmot.trackers.TrackerOptions`.
     """
 
     def __init__(
@@ -112,11 +114,7 @@ class ByteTrack(Tracker):
         frame_rate: float = 30,
         iou_plus_one: bool = True,
         output_box: str = "kalman",
-        per_class: bool = False,
-        cmc="none",
-        min_box_area: float | None = None,
-        max_aspect_ratio: float | None = None,
-        class_vote: bool = False,
+        **options: Any,
     ) -> None:
         if mode not in _DEFAULTS:
             raise StcmotError(f"bytetrack mode must be 'reid' or 'iou', got {mode!r}")
@@ -160,13 +158,7 @@ class ByteTrack(Tracker):
         self.iou_plus_one = bool(iou_plus_one)
         self.output_box = output_box
         self.kf = XYAHKalmanFilter()
-        super().__init__(
-            per_class=per_class,
-            cmc=cmc,
-            min_box_area=min_box_area,
-            max_aspect_ratio=max_aspect_ratio,
-            class_vote=class_vote,
-        )
+        super().__init__(**options)
 
     # -- Tracker hooks ------------------------------------------------------------------------
     def _validate(self, dets: Detections) -> None:

@@ -3,6 +3,8 @@ vectorized over tracks, with per-instance ids."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from stcmot.detections import Detections
@@ -31,8 +33,8 @@ class Sort(Tracker):
         iou_threshold: a match needs IoU >= this (official 0.3).
         det_thresh: ignore detections with score < this; None (official) uses every box.
         output_box: ``"kalman"`` or ``"detection"``.
-        per_class, cmc, min_box_area, max_aspect_ratio, class_vote: see
-            :class:`~stcmot.trackers.Tracker`.
+        **options: the options every tracker has (``per_class``, ``cmc``, ``min_box_area``,
+            ``max_aspect_ratio``, ``class_vote``): :class:`~stcmot.trackers.TrackerOptions`.
 
     Differences from abewley/sort, on purpose: ids count per instance (its class-level counter
     never resets); new tracks born in one frame get ids in detection order.
@@ -47,11 +49,7 @@ class Sort(Tracker):
         iou_threshold: float = 0.3,
         det_thresh: float | None = None,
         output_box: str = "kalman",
-        per_class: bool = False,
-        cmc="none",
-        min_box_area: float | None = None,
-        max_aspect_ratio: float | None = None,
-        class_vote: bool = False,
+        **options: Any,
     ) -> None:
         if output_box not in ("kalman", "detection"):
             raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
@@ -61,13 +59,7 @@ class Sort(Tracker):
         self.det_thresh = det_thresh
         self.output_box = output_box
         self.kf = XYSRKalmanFilter()
-        super().__init__(
-            per_class=per_class,
-            cmc=cmc,
-            min_box_area=min_box_area,
-            max_aspect_ratio=max_aspect_ratio,
-            class_vote=class_vote,
-        )
+        super().__init__(**options)
 
     def _new_pool(self) -> TrackStore:
         return TrackStore(
