@@ -6,6 +6,7 @@ boxes stay bounded in time and memory."""
 
 from __future__ import annotations
 
+import functools
 import time
 import tracemalloc
 import warnings
@@ -19,10 +20,15 @@ from stcmot.trackers import TRACKERS, InvalidDetectionsWarning
 
 from ._helpers import cli, nothing_left, user_error
 
+# Every registered tracker is tested (TRACKERS.list()), with its defaults unless named here.
+SETTINGS = {
+    "bytetrack": {"bytetrack-iou": {"mode": "iou"}, "bytetrack-reid": {"mode": "reid"}},
+    "sort": {"sort": {"max_age": 3, "min_hits": 1}},
+}
 SPECS = {
-    "bytetrack-iou": {"name": "bytetrack", "mode": "iou"},
-    "bytetrack-reid": {"name": "bytetrack", "mode": "reid"},
-    "sort": {"name": "sort", "max_age": 3, "min_hits": 1},
+    key: {"name": name, **params}
+    for name in TRACKERS.list()
+    for key, params in SETTINGS.get(name, {name: {}}).items()
 }
 DIM = 16
 
@@ -31,10 +37,23 @@ def _tracker(key):
     return TRACKERS.build(dict(SPECS[key]))
 
 
+@functools.cache
+def _needs_embeddings(key) -> bool:
+    """Whether the tracker refuses detections without embeddings (bytetrack reid mode)."""
+    try:
+        _tracker(key).update(np.array([[0.0, 0, 10, 10, 0.9, 0]]))
+    except StcmotError:
+        return True
+    return False
+
+
+ARRAY_SPECS = [k for k in SPECS if not _needs_embeddings(k)]  # trackers fed plain arrays
+
+
 def _feed(key, rows, embeddings=None):
-    """Detections for ``key``: reid mode gets one distinct embedding per object slot."""
+    """Detections for ``key``: a tracker that needs embeddings gets one per object slot."""
     rows = np.asarray(rows, np.float64).reshape(-1, 6)
-    if key != "bytetrack-reid":
+    if not _needs_embeddings(key):
         return rows
     if embeddings is None:
         embeddings = np.eye(DIM, dtype=np.float32)[np.arange(len(rows)) % DIM]
@@ -99,7 +118,7 @@ def test_non_finite_rows_are_dropped_with_a_warning(key, row, col, value):
     assert np.isfinite(out.as_array()).all()
 
 
-@pytest.mark.parametrize("name", ["bytetrack-iou", "sort"])  # Detections hold integer classes
+@pytest.mark.parametrize("name", ARRAY_SPECS)  # Detections hold integer classes
 def test_nan_class_in_an_array_is_dropped_with_a_warning(name):
     t = _tracker(name)
     dets = _with_scores(_objects(0))
@@ -251,7 +270,7 @@ def test_ten_thousand_boxes_in_one_frame(key):
     assert ids[2] == ids[3] == ids[5] and len(ids[5]) == 4  # the 4 objects keep their ids
 
 
-@pytest.mark.parametrize("name", ["bytetrack-iou", "sort"])
+@pytest.mark.parametrize("name", ARRAY_SPECS)
 def test_consecutive_frames_of_ten_thousand_overlapping_boxes(name):
     # every track overlaps every box: 10^8 candidate pairs (13.8 GB and 108 s before the
     # candidate cap and the sparse assignment of large components)

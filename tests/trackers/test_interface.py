@@ -1,20 +1,33 @@
-"""The tracker contract, for every registered tracker: inputs, ids, det_index, bad boxes."""
+"""The tracker contract, for every registered tracker: inputs, ids, det_index, bad boxes.
+
+The contract tests run for every name in ``TRACKERS.list()``: a new tracker is tested without
+an edit here, with its defaults (its defaults must then report a track matched in 3
+consecutive frames and drop a track after 40 empty frames). ``SETTINGS`` names the settings a
+tracker is checked with instead of its defaults.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import inspect
 import sys
 
 import numpy as np
 import pytest
 
 from stcmot.detections import Detections
-from stcmot.errors import StcmotError
-from stcmot.trackers import TRACKERS, InvalidDetectionsWarning, Tracks, build
+from stcmot.errors import RegistryError, StcmotError
+from stcmot.trackers import TRACKERS, InvalidDetectionsWarning, TrackerOptions, Tracks, build
 
+SETTINGS = {  # name: {test key: parameters}; a tracker not named here: {name: {}}
+    "bytetrack": {"bytetrack-iou": {"mode": "iou"}, "bytetrack-reid": {"mode": "reid"}},
+    "sort": {"sort": {"max_age": 5, "min_hits": 1}},
+}
 CONFIGS = {
-    "bytetrack-iou": ("bytetrack", {"mode": "iou"}),
-    "bytetrack-reid": ("bytetrack", {"mode": "reid"}),
-    "sort": ("sort", {"max_age": 5, "min_hits": 1}),
+    key: (name, params)
+    for name in TRACKERS.list()
+    for key, params in SETTINGS.get(name, {name: {}}).items()
 }
 
 
@@ -23,11 +36,24 @@ def _make(key, **kw):
     return build(name, **{**params, **kw})
 
 
+@functools.cache
+def _needs_embeddings(key) -> bool:
+    """Whether the tracker refuses detections without embeddings (bytetrack reid mode)."""
+    try:
+        _make(key).update(np.array([[0.0, 0, 10, 10, 0.9, 0]]))
+    except StcmotError:
+        return True
+    return False
+
+
+ARRAY_CONFIGS = [k for k in CONFIGS if not _needs_embeddings(k)]  # trackers fed plain arrays
+
+
 def _dets(arr, key):
-    """Detections with one fixed embedding per object slot (needed by reid mode)."""
+    """Detections with one fixed embedding per object slot (for trackers that need them)."""
     arr = np.asarray(arr, np.float64).reshape(-1, 6)
     emb = np.eye(8, dtype=np.float32)[np.arange(len(arr)) % 8]
-    return Detections.from_array(arr, emb) if key == "bytetrack-reid" else arr
+    return Detections.from_array(arr, emb) if _needs_embeddings(key) else arr
 
 
 def _moving(n_frames=6, n=3):
@@ -42,18 +68,67 @@ def test_registry_and_build():
     assert type(t).__name__ == "ByteTrack"
 
 
+def test_configs_cover_every_registered_tracker():
+    assert {name for name, _ in CONFIGS.values()} == set(TRACKERS.list())
+    assert {"bytetrack-iou", "bytetrack-reid", "sort"} <= set(CONFIGS)
+    assert _needs_embeddings("bytetrack-reid") and "sort" in ARRAY_CONFIGS
+
+
+@pytest.mark.parametrize("name", TRACKERS.list())
+def test_signature_lists_every_option_with_its_default(name):
+    """The registry checks recipe keys against the signature: base options must be in it."""
+    params = inspect.signature(TRACKERS.get(name)).parameters
+    for field in dataclasses.fields(TrackerOptions):
+        assert params[field.name].default == field.default, field.name
+        assert params[field.name].kind is inspect.Parameter.KEYWORD_ONLY
+    assert not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values())
+    own = [k for k in params if k not in {f.name for f in dataclasses.fields(TrackerOptions)}]
+    t = build(name, **{k: params[k].default for k in own if params[k].default is not None})
+    assert t.options == TrackerOptions()  # the base options at their defaults
+
+
+@pytest.mark.parametrize("name", TRACKERS.list())
+def test_unknown_option_is_refused_with_did_you_mean(name):
+    with pytest.raises(RegistryError, match=r"no parameter 'per_clas'; did you mean 'per_class'"):
+        TRACKERS.build({"name": name, "per_clas": True})
+    with pytest.raises(RegistryError, match=r"did you mean 'min_box_area'"):
+        TRACKERS.check({"name": name, "min_box_are": 10})
+    cls = TRACKERS.get(name)
+    with pytest.raises(TypeError, match="no option 'per_clas'"):  # from Python, too
+        cls(per_clas=True)
+
+
+def test_base_options_reach_the_base_class():
+    t = build("sort", per_class=True, min_box_area=50.0, max_aspect_ratio=2.0)
+    assert (t.per_class, t.min_box_area, t.max_aspect_ratio) == (True, 50.0, 2.0)
+    assert t.options == TrackerOptions(per_class=True, min_box_area=50.0, max_aspect_ratio=2.0)
+    with pytest.raises(StcmotError, match="per_class=False"):
+        TrackerOptions(per_class=True, class_vote=True)
+
+
+def test_a_subclass_may_not_redeclare_a_base_option():
+    from stcmot.trackers import Tracker
+
+    with pytest.raises(TypeError, match="declares the base option"):
+
+        class Bad(Tracker):
+            def __init__(self, per_class: bool = True, **options):
+                super().__init__(**options)
+
+
 def test_no_torch_import():
     import subprocess
 
     code = (
         "import stcmot.trackers as t, sys; t.build('bytetrack', mode='iou'); t.build('sort'); "
+        "[t.TRACKERS.build({'name': n, **p}) for n, p in " + repr(list(CONFIGS.values())) + "]; "
         "print('torch' in sys.modules, 'cv2' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
 
 
-@pytest.mark.parametrize("key", ["bytetrack-iou", "sort"])
+@pytest.mark.parametrize("key", ARRAY_CONFIGS)
 def test_array_and_detections_inputs_agree(key):
     a, b = _make(key), _make(key)
     for arr in _moving():
@@ -183,7 +258,7 @@ def test_bad_shapes_raise():
         )
 
 
-@pytest.mark.parametrize("key", ["bytetrack-iou", "sort"])
+@pytest.mark.parametrize("key", ARRAY_CONFIGS)
 def test_ten_thousand_boxes(key):
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 4000, (10_000, 2))
