@@ -255,7 +255,10 @@ class ByteTrack(Tracker):
         # Stage 1: high-score detections vs tracked + lost tracks.
         if self.mode == "iou":
             m, u_trk, u_det = iou.assign(
-                strack_pool, high, self.match_thresh, scores[high] if fuse else None
+                self.match_thresh,
+                rows=strack_pool,
+                cols=high,
+                scores=scores[high] if fuse else None,
             )
         else:
             cost = self._embedding_cost(pool, strack_pool, dets, meas, high)
@@ -270,7 +273,7 @@ class ByteTrack(Tracker):
 
         if self.mode == "reid":
             # Stage 2: remaining high detections vs remaining tracked tracks, 1 - IoU.
-            m, u_trk, u_det = iou.assign(r_tracked, r_high, self.iou_thresh)
+            m, u_trk, u_det = iou.assign(self.iou_thresh, rows=r_tracked, cols=r_high)
             matched_rows.append(r_tracked[m[:, 0]])
             matched_dets.append(r_high[m[:, 1]])
             r_tracked, r_high = r_tracked[u_trk], r_high[u_det]
@@ -278,7 +281,7 @@ class ByteTrack(Tracker):
         # Low-score stage (BYTE): low detections vs the still unmatched tracked tracks (and,
         # with low_match_lost, the lost ones, in pool order).
         rows = np.sort(np.concatenate([r_tracked, r_lost])) if self.low_match_lost else r_tracked
-        m, u_trk, _ = iou.assign(rows, low, self.low_match_thresh)
+        m, u_trk, _ = iou.assign(self.low_match_thresh, rows=rows, cols=low)
         matched_rows.append(rows[m[:, 0]])
         matched_dets.append(low[m[:, 1]])
         unmatched = rows[u_trk]
@@ -288,7 +291,10 @@ class ByteTrack(Tracker):
 
         # Unconfirmed tracks (seen once) vs the remaining high detections.
         m, u_unc, u_det = iou.assign(
-            unconfirmed, r_high, self.unconfirmed_thresh, scores[r_high] if fuse else None
+            self.unconfirmed_thresh,
+            rows=unconfirmed,
+            cols=r_high,
+            scores=scores[r_high] if fuse else None,
         )
         matched_rows.append(unconfirmed[m[:, 0]])
         matched_dets.append(r_high[m[:, 1]])

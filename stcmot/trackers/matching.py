@@ -156,13 +156,14 @@ class PairwiseIoU:
 
     def assign(
         self,
-        rows: np.ndarray | None,
-        cols: np.ndarray | None,
         thresh: float,
+        rows: np.ndarray | None = None,
+        cols: np.ndarray | None = None,
         scores: np.ndarray | None = None,
     ) -> Assignment:
-        """:func:`assign` of the rows ``rows`` to the columns ``cols`` (None: all), on the
-        cost ``1 - IoU`` (``1 - IoU * score`` with ``scores`` (len(cols),)).
+        """:func:`assign` of the rows ``rows`` to the columns ``cols`` (None: all; ascending
+        indices), on the cost ``1 - IoU`` (``1 - IoU * score`` with ``scores`` (len(cols),)),
+        limit ``thresh``.
 
         Returns:
             The :class:`Assignment`, in positions of ``rows`` and ``cols``.
@@ -189,7 +190,8 @@ class PairwiseIoU:
         cols: np.ndarray | None = None,
         scores: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The pairs with cost below ``thresh``, as :func:`candidate_pairs` lists them.
+        """The pairs of ``rows`` and ``cols`` (None: all; ascending indices) with cost below
+        ``thresh``, as :func:`candidate_pairs` lists them.
 
         Returns:
             ``(r, c, cost)``: (K,) int64 positions in ``rows`` and ``cols``, (K,) float64

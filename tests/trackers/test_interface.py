@@ -49,6 +49,13 @@ def _needs_embeddings(key) -> bool:
 ARRAY_CONFIGS = [k for k in CONFIGS if not _needs_embeddings(k)]  # trackers fed plain arrays
 
 
+def _detection_boxes(key) -> dict:
+    """``output_box="detection"`` for a tracker that has the option: it then reports the
+    matched input boxes (a tracker without it must report those anyway to pass)."""
+    params = inspect.signature(TRACKERS.get(CONFIGS[key][0])).parameters
+    return {"output_box": "detection"} if "output_box" in params else {}
+
+
 def _dets(arr, key):
     """Detections with one fixed embedding per object slot (for trackers that need them)."""
     arr = np.asarray(arr, np.float64).reshape(-1, 6)
@@ -144,7 +151,7 @@ def test_array_and_detections_inputs_agree(key):
 
 @pytest.mark.parametrize("key", list(CONFIGS))
 def test_output_layout_and_det_index(key):
-    t = _make(key, output_box="detection")
+    t = _make(key, **_detection_boxes(key))
     rng = np.random.default_rng(0)
     for arr in _moving():
         perm = rng.permutation(len(arr))
@@ -238,7 +245,7 @@ def test_invalid_boxes_are_dropped_with_warning(key):
             [500, 10, 540, 90, 0.9, 0],
         ]
     )
-    t = _make(key, output_box="detection")
+    t = _make(key, **_detection_boxes(key))
     for _ in range(3):
         with pytest.warns(InvalidDetectionsWarning, match="dropped 4 of 6"):
             out = t.update(_dets(arr, key))
