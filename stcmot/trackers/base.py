@@ -1,5 +1,7 @@
-"""The tracker contract: :class:`Tracker` (``update(detections, frame=None)``, ``reset()``) and
-:class:`Tracks`, plus the shared machinery (input checks, per-class pools, ids, CMC)."""
+"""The tracker contract: :class:`Tracker` (``update(detections, frame=None)``, ``reset()``; what a
+subclass implements and what it gets is in its docstring), the options every tracker has
+(:class:`TrackerOptions`), :class:`Tracks`, and the shared machinery (input checks, per-class
+pools, ids, CMC)."""
 
 from __future__ import annotations
 
@@ -266,8 +268,9 @@ class Tracker:
 
     * ``__init__(self, <own options with defaults>, **options)``: store its own options
       (validated: raise :class:`~stcmot.errors.StcmotError` on a bad value) and call
-      ``super().__init__(**options)`` with the :class:`TrackerOptions`, declared once there.
-      The signature then lists every option, own and base, for recipes and the CLI.
+      ``super().__init__(**options)`` with the :class:`TrackerOptions`, declared once there
+      (it ends with :meth:`reset`: set first what an overridden ``reset`` reads). The
+      signature then lists every option, own and base, for recipes and the CLI.
     * :meth:`_new_pool`: an empty :class:`TrackStore`, one column per piece of track state.
     * :meth:`_step` ``(pool, dets, warp) -> Tracks``: one frame for one pool. ``dets`` are
       this pool's valid detections; ``Tracks.det_index`` indexes them; new ids come from

@@ -1,5 +1,8 @@
 """ByteTrack: the STCMOT/FairMOT embedding cascade (``mode="reid"``) and the original IoU-only
-BYTETracker of ifzhang/ByteTrack (``mode="iou"``), vectorized over tracks and detections."""
+BYTETracker of ifzhang/ByteTrack (``mode="iou"``), vectorized over tracks and detections.
+
+The steps are the published ones, in their order (docs/trackers.md lists them); every
+assignment goes through :mod:`stcmot.trackers.matching`, which holds the speed switches."""
 
 from __future__ import annotations
 
@@ -26,7 +29,8 @@ TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
 EXPIRED = 3
 
 # Defaults per mode. iou: ifzhang/ByteTrack BYTETracker and its demo arguments; reid: the STCMOT
-# (= FairMOT/MCMOT byte) tracker, official-code.md 5.3 and rows 31-34 of the decision table.
+# (= FairMOT/MCMOT byte) tracker, the cascade of the official multitracker_byte.py (its steps and
+# values in docs/trackers.md, "The cascade, step by step").
 _DEFAULTS = {
     "iou": {
         "track_thresh": 0.5,  # high-score band: score > track_thresh
