@@ -287,3 +287,30 @@ def test_consecutive_frames_of_ten_thousand_overlapping_boxes(name):
     assert seconds < 30 and peak < 1024, (seconds, peak)
     assert len(out) > 1000 and len(np.unique(out.ids)) == len(out)
     assert np.isfinite(out.as_array()).all()
+
+
+@pytest.mark.parametrize(
+    ("tracker", "key", "close"),
+    [
+        ("sort", "per_clas", "per_class"),  # a base option (TrackerOptions)
+        ("bytetrack", "min_box_are", "min_box_area"),
+        ("sort", "max_ag", "max_age"),  # the tracker's own
+    ],
+)
+def test_unknown_tracker_option_at_the_cli(tmp_path, capsys, tracker, key, close):
+    det = tmp_path / "seq.txt"
+    det.write_text("1,-1,10,10,20,20,0.9\n")
+    code, _, err = cli(
+        capsys,
+        "track",
+        "--detections",
+        det,
+        "--tracker",
+        tracker,
+        f"tracker.{key}=1",
+        "--out",
+        tmp_path / "out",
+        "--no-progress",
+    )
+    user_error(code, err, f"no parameter '{key}'", f"did you mean '{close}'")
+    nothing_left(tmp_path, "out")
