@@ -21,6 +21,7 @@ with scipy's sparse LAPJVsp (``min_weight_full_bipartite_matching``) instead of 
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -71,8 +72,12 @@ class Assignment(NamedTuple):
     unmatched_cols: np.ndarray
 
 
+# an Assignment from a (matches, rows, cols) tuple in one C call (this runs a few times a frame)
+_assignment = functools.partial(tuple.__new__, Assignment)
+
+
 def _no_match(n_rows: int, n_cols: int) -> Assignment:
-    return Assignment(np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols))
+    return _assignment((np.zeros((0, 2), np.int64), np.arange(n_rows), np.arange(n_cols)))
 
 
 def assign(
@@ -103,13 +108,13 @@ def assign(
         if not n_rows or not n_cols:
             return _no_match(n_rows, n_cols)
         if n_rows * n_cols <= DENSE_PAIRS:  # one block: no candidate triples
-            return Assignment(*dense_assignment(cost(0, n_rows), thresh))
+            return _assignment(dense_assignment(cost(0, n_rows), thresh))
         r, c, v = candidate_pairs(n_rows, n_cols, cost, thresh)
-        return Assignment(*sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh))
+        return _assignment(sparse_assignment(r, c, v, (n_rows, n_cols), fill=thresh))
     cost = np.asarray(cost, dtype=np.float64)
     if not cost.size:
         return _no_match(*cost.shape)
-    return Assignment(*dense_assignment(cost, thresh))
+    return _assignment(dense_assignment(cost, thresh))
 
 
 def iou_cost(
@@ -140,19 +145,15 @@ class PairwiseIoU:
     """
 
     def __init__(self, a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> None:
-        self.a = np.asarray(a, dtype=np.float64).reshape(-1, 4)
-        self.b = np.asarray(b, dtype=np.float64).reshape(-1, 4)
+        self.a, self.b = a, b  # iou_matrix / iou_pairs take them as float64
         self.plus_one = bool(plus_one)
+        self.shape = len(self.a), len(self.b)
         self.matrix: np.ndarray | None = None  # (T, N), small problems
         self.pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # large ones
-        if len(self.a) * len(self.b) <= DENSE_PAIRS:
+        if self.shape[0] * self.shape[1] <= DENSE_PAIRS:
             self.matrix = iou_matrix(self.a, self.b, plus_one=self.plus_one)
         else:  # None if too many: then costs in blocks
             self.pairs = iou_pairs(self.a, self.b, plus_one=self.plus_one)
-
-    @property
-    def shape(self) -> tuple[int, int]:
-        return len(self.a), len(self.b)
 
     def assign(
         self,
@@ -172,14 +173,14 @@ class PairwiseIoU:
         if not len(rows) or not len(cols):
             return _no_match(len(rows), len(cols))
         if self.matrix is not None:  # the IoU of every pair is already there
-            iou = self.matrix[rows[:, None], cols]
-            return Assignment(
-                *dense_assignment(1.0 - (iou if scores is None else iou * scores), thresh)
+            iou = self.matrix[rows[:, None], cols]  # (R, C)
+            return _assignment(
+                dense_assignment(1.0 - (iou if scores is None else iou * scores), thresh)
             )
         found = self._sparse_candidates(rows, cols, thresh, scores)
         if found is not None:
             r, c, cost = found
-            return Assignment(*sparse_assignment(r, c, cost, (len(rows), len(cols)), fill=thresh))
+            return _assignment(sparse_assignment(r, c, cost, (len(rows), len(cols)), fill=thresh))
         cost = iou_cost(self.a[rows], self.b[cols], self.plus_one, scores)
         return assign(cost, thresh, (len(rows), len(cols)))
 
@@ -197,15 +198,19 @@ class PairwiseIoU:
             ``(r, c, cost)``: (K,) int64 positions in ``rows`` and ``cols``, (K,) float64
             costs, row-major; at most :data:`MAX_PER_ROW` a row (its cheapest).
         """
+        if self.matrix is not None:
+            if rows is None and cols is None:
+                iou, (n_rows, n_cols) = self.matrix, self.shape
+            else:
+                rows, cols = self._select(rows, cols)
+                iou, n_rows, n_cols = self.matrix[rows[:, None], cols], len(rows), len(cols)
+            cost = 1.0 - (iou if scores is None else iou * scores)  # (R, C)
+            if n_cols <= MAX_PER_ROW:  # no row can be crowded: every candidate
+                r, c = np.nonzero(cost < thresh)  # int64 (intp), row-major
+                return r, c, cost[r, c]
+            return candidate_pairs(n_rows, n_cols, lambda r0, r1: cost[r0:r1], thresh)
         rows, cols = self._select(rows, cols)
         n_rows, n_cols = len(rows), len(cols)
-        if self.matrix is not None:
-            iou = self.matrix if self._all(rows, cols) else self.matrix[rows[:, None], cols]
-            cost = 1.0 - (iou if scores is None else iou * scores)
-            if n_cols <= MAX_PER_ROW:  # no row can be crowded: every candidate
-                r, c = np.nonzero(cost < thresh)
-                return r.astype(np.int64), c.astype(np.int64), cost[r, c]
-            return candidate_pairs(n_rows, n_cols, lambda r0, r1: cost[r0:r1], thresh)
         found = self._sparse_candidates(rows, cols, thresh, scores)
         if found is not None:
             return found
@@ -240,18 +245,10 @@ class PairwiseIoU:
 
     # -- helpers ------------------------------------------------------------------------------
     def _select(self, rows, cols) -> tuple[np.ndarray, np.ndarray]:
-        n_rows, n_cols = self.shape
-        rows = np.arange(n_rows) if rows is None else np.asarray(rows, np.int64)
-        cols = np.arange(n_cols) if cols is None else np.asarray(cols, np.int64)
-        return rows, cols
-
-    def _all(self, rows: np.ndarray, cols: np.ndarray) -> bool:
-        n_rows, n_cols = self.shape
+        """Row and column indices (integer arrays, as given; None: all)."""
         return (
-            len(rows) == n_rows
-            and len(cols) == n_cols
-            and (rows == np.arange(n_rows)).all()
-            and (cols == np.arange(n_cols)).all()
+            np.arange(self.shape[0]) if rows is None else rows,
+            np.arange(self.shape[1]) if cols is None else cols,
         )
 
     def _sparse_candidates(self, rows, cols, thresh, scores):
