@@ -144,16 +144,18 @@ class PairwiseIoU:
         plus_one: the ``cython_bbox`` +1 pixel convention (see :func:`iou_matrix`).
     """
 
+    __slots__ = ("a", "b", "plus_one", "shape", "matrix", "pairs")  # built once or twice a frame
+
     def __init__(self, a: np.ndarray, b: np.ndarray, plus_one: bool = False) -> None:
         self.a, self.b = a, b  # iou_matrix / iou_pairs take them as float64
-        self.plus_one = bool(plus_one)
-        self.shape = len(self.a), len(self.b)
+        self.plus_one = plus_one
+        self.shape = n, m = len(a), len(b)
         self.matrix: np.ndarray | None = None  # (T, N), small problems
         self.pairs: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # large ones
-        if self.shape[0] * self.shape[1] <= DENSE_PAIRS:
-            self.matrix = iou_matrix(self.a, self.b, plus_one=self.plus_one)
+        if n * m <= DENSE_PAIRS:
+            self.matrix = iou_matrix(a, b, plus_one=plus_one)
         else:  # None if too many: then costs in blocks
-            self.pairs = iou_pairs(self.a, self.b, plus_one=self.plus_one)
+            self.pairs = iou_pairs(a, b, plus_one=plus_one)
 
     def assign(
         self,
@@ -169,7 +171,8 @@ class PairwiseIoU:
         Returns:
             The :class:`Assignment`, in positions of ``rows`` and ``cols``.
         """
-        rows, cols = self._select(rows, cols)
+        if rows is None or cols is None:
+            rows, cols = self._select(rows, cols)
         if not len(rows) or not len(cols):
             return _no_match(len(rows), len(cols))
         if self.matrix is not None:  # the IoU of every pair is already there
