@@ -9,7 +9,7 @@ Usage::
 The stream: noisy detections made from the real UAVDT ground truth (``--root``, default
 ``../shared/data/uavdt``) by ``tests/trackers/_noisy_dets.py`` (seeded: 10 % of the boxes
 dropped, occlusion gaps, centre jitter, a quarter of the true boxes with a low score, about one
-false positive per frame; ../shared/reference/trackers.md section 4). Every tracker gets the
+false positive per frame; docs/benchmarks.md section 4). Every tracker gets the
 same frames; the input objects each one needs (numpy arrays, ``sv.Detections``, norfair
 ``Detection`` lists) are built before the clock starts, and only the update calls are timed:
 one warm-up run, then ``--runs`` timed runs, the median shown. MOTA / IDF1 are scored by
@@ -20,7 +20,8 @@ Peers run with their own defaults (what a user gets), except norfair, which need
 IoU with threshold 0.7 (IoU >= 0.3), ``initialization_delay`` 2, and reports the objects matched
 in the current frame (the matched detection's box). Peers that are not installed are listed with
 the command that installs them (``pip install trackers "supervision<0.31"`` and
-``pip install --no-deps norfair``; trackers.md section 2 has why).
+``pip install --no-deps norfair``: supervision 0.31 dropped ``sv.ByteTrack``, and norfair's
+pinned dependencies conflict with ours).
 
 Then the scaling table: synthetic constant-velocity boxes at about 10, 100 and 1000 boxes per
 frame (the canvas grows with the count, so that the density stays UAV-like), ms per update.

@@ -1,6 +1,6 @@
 """Seeded noisy detections for tracker tests: from the real UAVDT GT or from synthetic motion.
 
-The noise model is the benchmark's (docs in ../shared/reference/trackers.md section 4): 10 %
+The noise model is the benchmark's (docs/benchmarks.md section 4): 10 %
 of boxes dropped, 30 % of tracks get one 8-frame occlusion gap, centres jittered by 5 % of the
 box size, about a quarter of the true boxes get a low score U(0.1, 0.5) (the others U(0.5, 1)),
 about one false positive per frame, 85 % of them low-scored.
