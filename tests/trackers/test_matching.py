@@ -153,3 +153,83 @@ def test_sparse_assignment_takes_lone_pairs_directly():
     m, um_r, um_c = matching.sparse_assignment(rows, cols, np.array([0.1, 0.2, 0.3]), (4, 4), 0.5)
     assert m.tolist() == [[0, 3], [1, 1], [2, 0]]
     assert um_r.tolist() == [3] and um_c.tolist() == [2]
+
+
+# ---- the entry points: assign and PairwiseIoU, the same result on every path ------------------
+def _boxes(rng, n, spread=200.0):
+    xy = rng.uniform(0, spread, (n, 2))
+    return np.hstack([xy, xy + rng.uniform(10, 40, (n, 2))])
+
+
+def _paths(monkeypatch, path):
+    """Force one path: one dense matrix, the overlapping pairs, or costs in row blocks."""
+    if path == "dense":
+        monkeypatch.setattr(matching, "DENSE_PAIRS", 1 << 30)
+    else:
+        monkeypatch.setattr(matching, "DENSE_PAIRS", 0)
+    if path == "blocks":  # iou_pairs refuses (too many pairs): the costs come in blocks
+        monkeypatch.setattr(matching, "BLOCK", 8)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_assign_a_matrix_or_a_cost_function_on_either_path(seed, monkeypatch):
+    rng = np.random.default_rng(seed)
+    cost = rng.uniform(0, 1, (30, 25))
+    cost[rng.random(cost.shape) < 0.3] = np.inf
+    want = linear_assignment(cost, 0.4)
+    for limit in (0, 1 << 30):
+        monkeypatch.setattr(matching, "DENSE_PAIRS", limit)
+        for got in (
+            matching.assign(cost, 0.4),
+            matching.assign(lambda r0, r1: cost[r0:r1], 0.4, cost.shape),
+        ):
+            assert isinstance(got, matching.Assignment)
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)
+    assert matching.assign(np.zeros((0, 3)), 0.5).unmatched_cols.tolist() == [0, 1, 2]
+    with pytest.raises(TypeError, match="shape"):
+        matching.assign(lambda r0, r1: cost[r0:r1], 0.4)
+
+
+@pytest.mark.parametrize("plus_one", [False, True])
+@pytest.mark.parametrize("seed", range(4))
+def test_pairwise_iou_gives_the_same_on_every_path(seed, plus_one, monkeypatch):
+    rng = np.random.default_rng(seed)
+    a, b = _boxes(rng, 40), _boxes(rng, 50)
+    rows = np.sort(rng.choice(40, 25, replace=False))
+    cols = np.sort(rng.choice(50, 30, replace=False))
+    scores = rng.uniform(0.1, 1, 30)
+    iou = iou_matrix(a, b, plus_one=plus_one)
+    results = {}
+    for path in ("dense", "pairs", "blocks"):
+        with monkeypatch.context() as m:
+            _paths(m, path)
+            p = matching.PairwiseIoU(a, b, plus_one=plus_one)
+            assert (p.matrix is not None, p.pairs is not None) == {
+                "dense": (True, False),
+                "pairs": (False, True),
+                "blocks": (False, False),
+            }[path]
+            results[path] = (
+                p.assign(0.7, rows=rows, cols=cols),
+                p.assign(0.8, rows=rows, cols=cols, scores=scores),
+                p.candidates(0.5),
+                p.overlaps(),
+            )
+    for path in ("pairs", "blocks"):
+        for got, want in zip(results[path], results["dense"], strict=True):
+            for g, w in zip(got, want, strict=True):
+                np.testing.assert_array_equal(g, w)
+    plain, fused, cand, over = results["dense"]
+    sub = 1.0 - iou[rows[:, None], cols]
+    for g, w in zip(plain, linear_assignment(sub, 0.7), strict=True):
+        np.testing.assert_array_equal(g, w)
+    for g, w in zip(
+        fused, linear_assignment(1.0 - iou[rows[:, None], cols] * scores, 0.8), strict=True
+    ):
+        np.testing.assert_array_equal(g, w)
+    r, c = np.nonzero(1.0 - iou < 0.5)
+    np.testing.assert_array_equal(cand[0], r)
+    np.testing.assert_array_equal(cand[2], 1.0 - iou[r, c])
+    r, c = np.nonzero(iou > 0)
+    np.testing.assert_array_equal(over[2], iou[r, c])
