@@ -276,9 +276,8 @@ class Tracker:
       this pool's valid detections; ``Tracks.det_index`` indexes them; new ids come from
       :meth:`_new_ids`; ``warp`` is the (2, 3) camera motion of this frame or None (apply it
       to the states with :func:`~stcmot.trackers.cmc.warp_states`).
-    * optionally :meth:`_validate` (refuse detections it cannot use, e.g. no embeddings),
-      :attr:`state_layout`, and :meth:`reset` (call ``super().reset()``) for state outside
-      the pools.
+    * optionally :meth:`_validate` (refuse detections it cannot use, e.g. no embeddings) and
+      :meth:`reset` (calling ``super().reset()``) for state outside the pools.
 
     The base gives: :meth:`update` (input checks and the drop policy of
     :func:`as_detections`, the frame counter ``frame_id``, camera motion, the per-class pools
@@ -293,7 +292,7 @@ class Tracker:
             ``max_aspect_ratio``, ``class_vote``).
     """
 
-    state_layout = "xyah"  # the Kalman state layout warped by CMC
+    state_layout = "xyah"  # informational: the Kalman state layout the tracker warps with CMC
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
