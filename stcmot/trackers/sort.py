@@ -3,19 +3,19 @@ vectorized over tracks, with per-instance ids."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
-from stcmot.trackers import TRACKERS, matching
+from stcmot.trackers import TRACKERS
 from stcmot.trackers.base import Tracker, Tracks, TrackStore
 from stcmot.trackers.cmc import warp_states
 from stcmot.trackers.kalman import XYSRKalmanFilter, xysr_to_xyxy, xyxy_to_xysr
-from stcmot.trackers.matching import candidate_pairs, iou_matrix, iou_pairs, sparse_assignment
+from stcmot.trackers.matching import PairwiseIoU, sparse_assignment
 
 __all__ = ["Sort"]
-
-DENSE_FRAME = 1 << 15  # larger frames (detection-track pairs): the overlapping pairs only
 
 
 @TRACKERS.register("sort")
@@ -33,8 +33,8 @@ class Sort(Tracker):
         iou_threshold: a match needs IoU >= this (official 0.3).
         det_thresh: ignore detections with score < this; None (official) uses every box.
         output_box: ``"kalman"`` or ``"detection"``.
-        per_class, cmc, min_box_area, max_aspect_ratio, class_vote: see
-            :class:`~stcmot.trackers.Tracker`.
+        **options: the options every tracker has (``per_class``, ``cmc``, ``min_box_area``,
+            ``max_aspect_ratio``, ``class_vote``): :class:`~stcmot.trackers.TrackerOptions`.
 
     Differences from abewley/sort, on purpose: ids count per instance (its class-level counter
     never resets); new tracks born in one frame get ids in detection order.
@@ -49,11 +49,7 @@ class Sort(Tracker):
         iou_threshold: float = 0.3,
         det_thresh: float | None = None,
         output_box: str = "kalman",
-        per_class: bool = False,
-        cmc="none",
-        min_box_area: float | None = None,
-        max_aspect_ratio: float | None = None,
-        class_vote: bool = False,
+        **options: Any,
     ) -> None:
         if output_box not in ("kalman", "detection"):
             raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
@@ -63,13 +59,7 @@ class Sort(Tracker):
         self.det_thresh = det_thresh
         self.output_box = output_box
         self.kf = XYSRKalmanFilter()
-        super().__init__(
-            per_class=per_class,
-            cmc=cmc,
-            min_box_area=min_box_area,
-            max_aspect_ratio=max_aspect_ratio,
-            class_vote=class_vote,
-        )
+        super().__init__(**options)
 
     def _new_pool(self) -> TrackStore:
         return TrackStore(
@@ -93,19 +83,8 @@ class Sort(Tracker):
         threshold are dropped (the published algorithm, including its shortcut).
         """
         nd, nt = len(det_boxes), len(trk_boxes)
-
-        def neg_iou(r0, r1):
-            return -iou_matrix(det_boxes[r0:r1], trk_boxes)
-
-        pairs = iou_pairs(det_boxes, trk_boxes) if nd * nt > DENSE_FRAME else None
-        if pairs is not None and (
-            not len(pairs[0]) or np.bincount(pairs[0]).max() <= matching.MAX_PER_ROW
-        ):  # a large frame: its overlapping pairs directly (candidate_pairs' cap not reached)
-            r, c, iou = pairs
-            v = -iou
-        else:
-            r, c, v = candidate_pairs(nd, nt, neg_iou, 0.0)  # pairs with IoU > 0
-            iou = -v
+        r, c, iou = PairwiseIoU(det_boxes, trk_boxes).overlaps()  # the pairs with IoU > 0
+        v = -iou  # the solver maximises the total IoU
         above = iou > self.iou_threshold
         if (
             above.any()
