@@ -76,15 +76,15 @@ class PairDataModule(L.LightningDataModule):
         base = dict(synth)
         if "size" in base:
             base["size"] = tuple(base["size"])
-        for split, seed_offset in (("train", 0), ("val", 1000)):
+        train = SynthConfig(**base)
+        # the validation split: a quarter of the sequences, another seed
+        val = dataclasses.replace(
+            train, sequences=max(1, train.sequences // 4), seed=train.seed + 1000
+        )
+        for split, conf in (("train", train), ("val", val)):
             root = getattr(self.config, split)
-            if root:
-                conf = dict(base)
-                if split == "val":  # a smaller, differently seeded validation split
-                    conf["sequences"] = max(1, int(conf.get("sequences", 4)) // 4)
-                conf["seed"] = int(conf.get("seed", 0)) + seed_offset
-                # a cache: generated on first use, again when data.synth changes
-                ensure_synthesized(root, SynthConfig(**conf))
+            if root:  # a cache: generated on first use, again when data.synth changes
+                ensure_synthesized(root, conf)
 
     def _labelled(self, split: str) -> tuple[list[LabelledSequence], list[int]]:
         root = getattr(self.config, split)
