@@ -1,11 +1,18 @@
 """Recipes: load YAML (with ``base:`` inheritance and ``key=value`` overrides), resolve, validate.
 
 A recipe is found by path or by the name of a bundled recipe (``synthetic``, ``visdrone``,
-``visdrone.yaml``). Loading merges, in order: the schema defaults (:mod:`stcmot._schema`), the
+``visdrone.yaml``). Loading merges, in order: the schema defaults (:mod:`stcmot.recipe`), the
 ``base:`` recipes (recursively, in list order), the file itself, then the command-line
 overrides. Interpolations (``${data.num_classes}``, ``${oc.env:STCMOT_DATA,data}``) are resolved
-once, and the result is checked against the schema: an unknown key, a wrong type or a missing
-required value raises :class:`~stcmot.errors.RecipeError` naming the file, the line and the key.
+once, and the result is checked against the schema: an unknown key, a wrong type, a missing
+required value or a broken rule raises :class:`~stcmot.errors.RecipeError` naming the file, the
+line and the key.
+
+This module is a generic engine: it knows YAML, merging and how to check a tree against a schema
+of dataclasses (each built, so that its ``__post_init__`` rules run) with two markers,
+:class:`Plugin` (a registry spec) and :class:`KwargsOf` (an open mapping checked against a
+callable's signature). stcmot's own schema, :class:`stcmot.recipe.Recipe`, is imported by name
+on first use.
 """
 
 from __future__ import annotations
