@@ -4,7 +4,8 @@ from stcmot._registry import Registry
 
 HEADS = Registry(
     "heads",
-    contract="head(in_channels, **kwargs) -> nn.Module returning named maps",
+    contract="head(**offered) -> nn.Module for one STCMOTNet slot (det, reid, tebm, tdrm; "
+    "stcmot.slots), given the in_channels / num_classes / dim / head_conv it accepts",
     builtins=("stcmot.heads.centernet", "stcmot.heads.tebm", "stcmot.heads.tdrm"),
 )
 

@@ -24,6 +24,9 @@ from stcmot.ops import branch_at
 class STCMOTNet(nn.Module):
     """One-shot detector + ReID network with optional temporal heads.
 
+    Each module is checked against its slot's interface (:mod:`stcmot.slots`) here: one in a
+    slot it cannot fill is refused with one line naming the slot and what it lacks.
+
     Args:
         backbone: images (B, 3, H, W) -> (B, F, H/4, W/4); has ``out_channels``.
         det: detection head with ``hm``, ``wh``, ``reg`` branches and ``heatmap(fm)``.
@@ -57,6 +60,12 @@ class STCMOTNet(nn.Module):
         one_per_location: bool = DecodeConfig.one_per_location,
     ) -> None:
         super().__init__()
+        from stcmot.slots import check_slot
+
+        slots = {"backbone": backbone, "det": det, "reid": reid, "tebm": tebm, "tdrm": tdrm}
+        for slot, module in slots.items():
+            if module is not None or slot in ("backbone", "det", "reid"):
+                check_slot(slot, module, field=slot)
         self.backbone = backbone
         self.det = det
         self.reid = reid
@@ -257,14 +266,20 @@ def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet
             f"unknown head slot(s) {sorted(unknown)}: the network has det, reid, tebm, tdrm",
             field="model.heads",
         )
-    net = STCMOTNet(
-        backbone,
-        built["det"],
-        built["reid"],
-        built.get("tebm"),
-        built.get("tdrm"),
-        input_size=tuple(input_size),
-    )
+    try:
+        net = STCMOTNet(
+            backbone,
+            built["det"],
+            built["reid"],
+            built.get("tebm"),
+            built.get("tdrm"),
+            input_size=tuple(input_size),
+        )
+    except StcmotError as exc:  # a module in a slot it cannot fill: name the recipe key
+        if exc.field not in ("backbone", "det", "reid", "tebm", "tdrm"):
+            raise
+        key = "model.backbone" if exc.field == "backbone" else f"model.heads.{exc.field}"
+        raise StcmotError(exc.message, field=key) from None
     net.configure_decode(model.get("decode") or {})
     if model.get("weights"):
         from stcmot.checkpoints import load_network_weights
