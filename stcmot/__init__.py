@@ -4,6 +4,7 @@ Light at import: torch, opencv, Lightning and motmetrics are imported by the mod
 them, not here.
 """
 
+from stcmot._lazy import lazy
 from stcmot._registry import Registry
 from stcmot._version import __version__
 from stcmot.backbones import BACKBONES
@@ -14,19 +15,15 @@ from stcmot.heads import HEADS
 from stcmot.necks import NECKS
 from stcmot.trackers import TRACKERS
 
-_LAZY = {  # heavy (torch) entry points, imported on first use
+_LAZY = {  # heavy (torch, Lightning) entry points, imported on first use
     "build_model": "stcmot.models.api",
     "load_model": "stcmot.models.api",
     "Detections": "stcmot.detections",
+    "STCMOTNet": "stcmot.models.network",
+    "STCMOTModule": "stcmot.lit",
+    "PairDataModule": "stcmot.data.datamodule",
 }
-
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'stcmot' has no attribute {name!r}")
+__getattr__, __dir__ = lazy(__name__, _LAZY)
 
 
 __all__ = [
@@ -34,6 +31,9 @@ __all__ = [
     "build_model",
     "load_model",
     "Detections",
+    "STCMOTNet",
+    "STCMOTModule",
+    "PairDataModule",
     "Registry",
     "BACKBONES",
     "NECKS",

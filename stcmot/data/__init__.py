@@ -7,6 +7,7 @@ Heavy pieces (opencv, torch, Lightning) are only imported by the modules that ne
 
 from __future__ import annotations
 
+from stcmot._lazy import lazy
 from stcmot.data.registries import DATASETS, SAMPLERS
 from stcmot.data.sequence import Annotations, Sequence
 
@@ -32,4 +33,22 @@ def load_sequences(root, format: str | None = None, **kwargs) -> list[Sequence]:
     return formats.load_sequences(root, format, **kwargs)
 
 
-__all__ = ["Annotations", "Sequence", "DATASETS", "SAMPLERS", "load_sequences"]
+_LAZY = {  # heavy (torch) public names, imported on first use
+    "PairDataModule": "stcmot.data.datamodule",
+    "FramePairDataset": "stcmot.data.pairs",
+    "DataConfig": "stcmot.data.config",
+    "AugmentConfig": "stcmot.data.transforms",
+}
+__getattr__, __dir__ = lazy(__name__, _LAZY)
+
+__all__ = [
+    "Annotations",
+    "Sequence",
+    "DATASETS",
+    "SAMPLERS",
+    "load_sequences",
+    "PairDataModule",
+    "FramePairDataset",
+    "DataConfig",
+    "AugmentConfig",
+]
