@@ -670,6 +670,27 @@ def _defaults_of(obj: Any) -> dict:
     }
 
 
+def _import_recipe_modules(tree: dict, loaded: _Loaded) -> None:
+    """Import the recipe's ``imports`` (relative files against the recipe's folder), then
+    record in it everything the process imported (stcmot.imports), files as absolute paths."""
+    from stcmot.imports import import_modules, imported
+
+    specs = tree.get("imports")
+    if specs is None:
+        specs = []
+    if not isinstance(specs, list) or not all(isinstance(s, str) for s in specs):
+        return  # the schema check names the type error
+    file, line = loaded.where("imports")
+    base = None
+    if file and not file.startswith(_CLI) and file not in ("defaults", "<recipe mapping>"):
+        base = Path(file).parent
+    try:
+        done = import_modules(specs, base, what=f"{file}:{line}" if line else "imports")
+    except StcmotError as exc:
+        raise RecipeError(exc.message, file=file, line=line, field="imports") from None
+    tree["imports"] = list(dict.fromkeys([*done, *imported()]))
+
+
 # -- the public loader ----------------------------------------------------------------------------
 def load_recipe(
     recipe: str | os.PathLike | Mapping,
@@ -738,6 +759,7 @@ def load_recipe(
         raise RecipeError(
             f"cannot resolve interpolation: {msg}", file=file, line=line, field=key or None
         ) from None
+    _import_recipe_modules(resolved, loaded)
     _Build(loaded, signatures=check_trainer)(resolved, schema, "")
     if plugins is None or list(plugins):
         check_plugins(resolved, plugins, loaded)

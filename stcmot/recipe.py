@@ -73,6 +73,9 @@ class Recipe:
     """A whole recipe: the sections above plus the trainer and the tracker."""
 
     name: str = MISSING  # set from the file name when absent
+    # modules or .py files imported before the recipe is checked (their plugins can be
+    # named in it); load_recipe adds what the process imported (stcmot.imports)
+    imports: list[str] = field(default_factory=list)
     seed: int = 317  # official: torch.manual_seed(317)
     model: ModelConfig = field(default_factory=ModelConfig)
     data: DataConfig = field(default_factory=DataConfig)

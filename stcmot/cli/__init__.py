@@ -38,6 +38,8 @@ VERBS = {
     "version": ("stcmot.cli.version", "print versions"),
 }
 _DESCRIBED = ("fit", "validate", "test")  # their --help repeats the help line
+# the verbs that build plugins: --import MODULE_OR_FILE (repeatable) imports your code first
+IMPORTING = ("fit", "validate", "test", "track", "export", "list", "print-recipe")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -65,6 +67,16 @@ def build_parser() -> argparse.ArgumentParser:
     for verb, (_, text) in VERBS.items():
         p = sub.add_parser(verb, help=text, description=text if verb in _DESCRIBED else None)
         _add_common(p)
+        if verb in IMPORTING:
+            p.add_argument(
+                "--import",
+                dest="imports",
+                action="append",
+                default=[],
+                metavar="MODULE_OR_FILE",
+                help="import a module or a .py file first (its plugins can then be named; "
+                "repeatable; stored in the run's recipe)",
+            )
         _verb_module(verb).add_cli_arguments(p)
     return parser
 
@@ -106,6 +118,10 @@ def _main(argv: Sequence[str] | None) -> int:
         if args.verb is None:
             parser.print_help()
             return 0
+        if getattr(args, "imports", None):
+            from stcmot.imports import import_modules
+
+            import_modules(args.imports, what="--import")
         return int(_verb_module(args.verb).run_cli(args) or 0)
     except StcmotError as exc:
         if debug:

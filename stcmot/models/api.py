@@ -36,6 +36,10 @@ def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool
 
     ckpt = read_training_checkpoint(checkpoint)
     recipe = ckpt["hyper_parameters"]["recipe"]
+    if recipe.get("imports"):  # the code its plugins came from (recorded at fit time)
+        from stcmot.imports import import_modules
+
+        import_modules(recipe["imports"], what=f"the recipe inside {checkpoint}")
     net = build_network(recipe["model"], recipe["data"]["input_size"])
     state = network_state(ckpt["state_dict"])
     # never raises: a shape mismatch is reported with the other mismatches, not as a traceback
