@@ -22,6 +22,7 @@ _LAZY = {  # heavy (torch, Lightning) entry points, imported on first use
     "STCMOTNet": "stcmot.models.network",
     "STCMOTModule": "stcmot.lit",
     "PairDataModule": "stcmot.data.datamodule",
+    "fit": "stcmot.train",
 }
 __getattr__, __dir__ = lazy(__name__, _LAZY)
 
@@ -34,6 +35,7 @@ __all__ = [
     "STCMOTNet",
     "STCMOTModule",
     "PairDataModule",
+    "fit",
     "Registry",
     "BACKBONES",
     "NECKS",

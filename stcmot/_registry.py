@@ -212,7 +212,13 @@ class Registry:
                 }
             )
         self.check(spec, **given)
-        return fn(**{**given, **kwargs})
+        args = {**given, **kwargs}
+        built = fn(**args)
+        try:  # what it was built from: a checkpoint of a Python-composed network records it
+            built._stcmot_spec = {"kind": self.kind, "spec": {"name": name, **args}}
+        except (AttributeError, TypeError):  # an object without attributes: nothing recorded
+            pass
+        return built
 
     def __repr__(self) -> str:
         return f"Registry({self.kind!r}, {len(self._entries)} entries)"

@@ -353,7 +353,8 @@ def read_training_checkpoint(path: str | os.PathLike) -> dict:
             file=path,
         ) from None
     hp = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
-    if not isinstance(hp, dict) or "recipe" not in hp or "state_dict" not in ckpt:
+    described = isinstance(hp, dict) and ("recipe" in hp or "network" in hp)
+    if not described or "state_dict" not in ckpt:
         raise StcmotError(
             "not an stcmot training checkpoint (no recipe inside); for the authors' weights "
             "use model.weights or --ckpt with stcmot fit",

@@ -57,6 +57,10 @@ class STCMOTModule(L.LightningModule):
         recipe: the resolved recipe this module was built from, if any (stored in every
             checkpoint, so that :func:`stcmot.load_model` rebuilds the network through the
             registries); :meth:`from_recipe` sets it.
+        describe: store a description of ``net`` in the checkpoints (each slot's registry
+            spec, or its class and constructor arguments), from which :func:`stcmot.load_model`
+            rebuilds it; on when there is no recipe or the network is not the recipe's. A
+            network that cannot be described is refused here, not when it is loaded.
         **optim_fields: :class:`~stcmot.optim.OptimConfig` fields given one by one
             (``lr=...``), applied over ``optim``.
     """
@@ -72,6 +76,7 @@ class STCMOTModule(L.LightningModule):
         val_threshold: float = 0.4,
         reid_dim: int | None = None,
         recipe: Mapping[str, Any] | None = None,
+        describe: bool = False,
         **optim_fields: Any,
     ) -> None:
         super().__init__()
@@ -87,6 +92,12 @@ class STCMOTModule(L.LightningModule):
         hparams: dict[str, Any] = {"num_ids": [int(n) for n in num_ids]}
         if recipe is not None:
             hparams["recipe"] = dict(recipe)  # what load_model rebuilds the network from
+        if describe or recipe is None:  # a network composed in Python: its slots, checked now
+            from stcmot.imports import imported
+            from stcmot.models.composition import describe_network
+
+            hparams["network"] = describe_network(net)
+            hparams["imports"] = imported()
         hparams.update(
             optim={
                 k: list(v) if isinstance(v, tuple) else v
@@ -106,10 +117,12 @@ class STCMOTModule(L.LightningModule):
         self.val_map = mean_average_precision()
 
     @classmethod
-    def from_recipe(cls, recipe: Any, num_ids: Sequence[int], net=None) -> STCMOTModule:
+    def from_recipe(
+        cls, recipe: Any, num_ids: Sequence[int], net=None, *, describe: bool = False
+    ) -> STCMOTModule:
         """The module of a resolved recipe (a DictConfig or plain mapping): its network (built
-        through the registries unless ``net`` is given: fit builds it first, so that a bad
-        model section fails before any data work), loss, optimiser and layout."""
+        through the registries unless ``net`` is given; ``describe=True`` when that network is
+        not the recipe's own, so that checkpoints describe it), loss, optimiser and layout."""
         from stcmot.config import instantiate
         from stcmot.models.config import ModelConfig
 
@@ -128,6 +141,7 @@ class STCMOTModule(L.LightningModule):
             channels_last=resolve_channels_last(recipe["model"], recipe.get("trainer") or {}),
             reid_dim=model.reid_dim,
             recipe=recipe,
+            describe=describe,
         )
 
     def forward(self, prev_images, cur_images):

@@ -256,6 +256,8 @@ DETECTIONS_RECIPE = {
     "data": {"train": "unused"},
     "tracker": {"name": "bytetrack", "mode": "iou"},
 }
+# a network composed in Python carries no recipe: the default tracker (ByteTrack with ReID)
+COMPOSED_RECIPE = {"name": "composed", "data": {"train": "unused"}}
 
 
 def tracking_recipe(
@@ -289,7 +291,7 @@ def tracking_recipe(
     if recipe:
         base = recipe
     elif net is not None:
-        base = dict(net.recipe)
+        base = dict(net.recipe) if getattr(net, "recipe", None) else COMPOSED_RECIPE
     else:
         base = DETECTIONS_RECIPE
     overrides = list(overrides)

@@ -175,11 +175,22 @@ def fit(
     name: str | None = None,
     init: str | None = None,
     overrides=(),
+    net=None,
+    module=None,
 ) -> Path:
     """Train a recipe; returns the run folder (``runs/fit/<name>``).
 
+    The recipe gives the data, the trainer, the run folder and, unless ``net`` or ``module``
+    is given, the network: a network or a whole :class:`~stcmot.lit.STCMOTModule` composed in
+    Python trains the same way, and its checkpoints describe it so that
+    :func:`stcmot.load_model` (and ``fit --resume``) rebuild it.
+
     Args:
         cfg: the loaded recipe (ignored when resuming: the run's own ``config.yaml`` is used).
+        net: a built network (an :class:`~stcmot.models.network.STCMOTNet`) to train instead
+            of the recipe's ``model`` (the recipe's loss and optimiser settings still apply).
+        module: a built :class:`~stcmot.lit.STCMOTModule` to train as it is (its ``num_ids``
+            must be the training split's).
         resume: a run folder or checkpoint to continue exactly (optimizer, schedule, epoch).
         name: run name (default: the recipe's).
         init: a checkpoint whose network weights start the training (an stcmot checkpoint).
@@ -212,13 +223,29 @@ def fit(
     from stcmot.models.network import build_network
 
     recipe = _container(cfg)
-    net = build_network(recipe["model"], recipe["data"]["input_size"])  # model errors first
+    composed = net is not None or module is not None
+    if ckpt_path is not None and not composed:
+        from stcmot.checkpoints import read_training_checkpoint
+
+        described = read_training_checkpoint(ckpt_path)["hyper_parameters"].get("network")
+        if described is not None:  # a composed network's run: rebuilt from its description
+            from stcmot.models.composition import build_described
+
+            net, composed = build_described(described), True
+    if net is None and module is None:
+        net = build_network(recipe["model"], recipe["data"]["input_size"])  # model errors first
     dm = PairDataModule.from_recipe(cfg)
     dm.prepare_data()
     dm.setup("fit")
     if _resolve_class_weights(cfg, dm.class_counts):
         recipe = _container(cfg)
-    module = STCMOTModule.from_recipe(recipe, dm.num_ids, net=net)
+    if module is None:
+        module = STCMOTModule.from_recipe(recipe, dm.num_ids, net=net, describe=composed)
+    elif list(module.hparams["num_ids"]) != list(dm.num_ids):
+        raise StcmotError(
+            f"the module was built for {list(module.hparams['num_ids'])} identities per class, "
+            f"the training split has {dm.num_ids}: build it with num_ids=dm.num_ids"
+        )
     if init:
         from stcmot.checkpoints import network_state, read_training_checkpoint
 

@@ -23,3 +23,14 @@ def uavdt_root() -> Path:
     if not (root / "GT").is_dir():
         pytest.skip(f"UAVDT ground truth not found at {root} (set STCMOT_UAVDT_ROOT)")
     return root
+
+
+@pytest.fixture(autouse=True)
+def _user_imports_stay_in_their_test():
+    """User modules a test imports (stcmot.imports) are not recorded in later tests' recipes."""
+    from stcmot import imports
+
+    before = dict(imports._IMPORTED)
+    yield
+    imports._IMPORTED.clear()
+    imports._IMPORTED.update(before)

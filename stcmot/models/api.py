@@ -24,7 +24,8 @@ def build_model(recipe: Any, overrides=()):
 
 
 def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool = True):
-    """Rebuild a trained network from a ``stcmot fit`` checkpoint, through the registries.
+    """Rebuild a trained network from a checkpoint: through the registries from its recipe, or,
+    for a network composed in Python, from the description of its slots it stores.
 
     Args:
         checkpoint: ``last.ckpt`` or any checkpoint of a run.
@@ -35,21 +36,29 @@ def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool
     from stcmot.models.network import build_network
 
     ckpt = read_training_checkpoint(checkpoint)
-    recipe = ckpt["hyper_parameters"]["recipe"]
-    if recipe.get("imports"):  # the code its plugins came from (recorded at fit time)
+    hp = ckpt["hyper_parameters"]
+    recipe = hp.get("recipe") or {}
+    imports = [*recipe.get("imports", []), *hp.get("imports", [])]
+    if imports:  # the code its plugins came from (recorded at fit time)
         from stcmot.imports import import_modules
 
-        import_modules(recipe["imports"], what=f"the recipe inside {checkpoint}")
-    net = build_network(recipe["model"], recipe["data"]["input_size"])
+        import_modules(dict.fromkeys(imports), what=f"the checkpoint {checkpoint}")
+    if "network" in hp:  # composed in Python: rebuilt from its slots' description
+        from stcmot.models.composition import build_described
+
+        net = build_described(hp["network"])
+    else:
+        net = build_network(recipe["model"], recipe["data"]["input_size"])
     state = network_state(ckpt["state_dict"])
     # never raises: a shape mismatch is reported with the other mismatches, not as a traceback
     report = load_state_dict_report(net, state)
     if not report.ok:
         raise StcmotError(
-            f"checkpoint does not match the network of its recipe (another architecture?): "
+            "checkpoint does not match the network of its "
+            f"{'description' if 'network' in hp else 'recipe'} (another architecture?): "
             f"{report.summary(limit=3)}",
             file=checkpoint,
         )
-    net.recipe = recipe
+    net.recipe = recipe or None
     net.to(device)
     return net.eval() if eval else net
