@@ -42,6 +42,8 @@ class CenterNetHead(nn.Module):
         super().__init__()
         self.in_channels = in_channels
         self.num_classes = num_classes
+        self.head_conv = head_conv
+        self.hm_bias = hm_bias
         self.hm = head_branch(in_channels, head_conv, num_classes, final_bias=hm_bias)
         self.wh = head_branch(in_channels, head_conv, 2)
         self.reg = head_branch(in_channels, head_conv, 2)
@@ -75,6 +77,7 @@ class ReIDHead(nn.Module):
         super().__init__()
         self.in_channels = in_channels
         self.dim = dim
+        self.head_conv = head_conv
         self.id = head_branch(in_channels, head_conv, dim)
 
     def forward(self, fm: Tensor) -> Tensor:

@@ -124,6 +124,7 @@ class TDRM(nn.Module):
         self.in_channels = in_channels
         self.num_classes = num_classes
         self.top_k = top_k
+        self.compress = compress
         self.outputs_heatmap = not official
         self.out_channels = in_channels if official else num_classes
 
