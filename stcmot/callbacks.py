@@ -9,6 +9,7 @@ Importing this module imports Lightning (``import stcmot`` does not).
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -53,7 +54,7 @@ class SaveLast(Checkpoint):  # a Checkpoint: Lightning runs it after the other c
 
     def on_train_epoch_end(self, trainer, pl_module) -> None:
         if not trainer.sanity_checking and not trainer.fast_dev_run:
-            trainer.save_checkpoint(self.path)
+            trainer.save_checkpoint(self.path, weights_only=False)  # a full, resumable one
 
 
 def ema_average(decay: float):
@@ -168,14 +169,17 @@ class ValidationTracking(L.Callback):
         was_training = net.training
         net.eval()
         try:
-            result = track_and_evaluate(
-                net,
-                self.root,
-                self.tracker,
-                self.protocol,
-                categories=self.categories,
-                sequences=self.sequences,
-            )
+            with warnings.catch_warnings():
+                # the evaluator's notes (a sequence with no tracks yet, ...): result.warnings
+                warnings.simplefilter("ignore", UserWarning)
+                result = track_and_evaluate(
+                    net,
+                    self.root,
+                    self.tracker,
+                    self.protocol,
+                    categories=self.categories,
+                    sequences=self.sequences,
+                )
         finally:
             net.train(was_training)
         o = result.overall
@@ -183,3 +187,39 @@ class ValidationTracking(L.Callback):
         pl_module.log_dict(
             {k: float(v) for k, v in values.items() if v is not None}, rank_zero_only=True
         )
+
+
+class ValidationSummary(L.Callback):
+    """One line on stderr after each validation: the detection scores and, when the
+    sequences were tracked, MOTA / IDF1 (the same numbers as ``metrics.csv``).
+
+    It runs at ``on_validation_end``, after the module and :class:`ValidationTracking` have
+    logged; rank zero only.
+    """
+
+    KEYS = (
+        ("val/precision", "precision", 100.0, "%"),
+        ("val/recall", "recall", 100.0, "%"),
+        ("val/f1", "F1", 100.0, "%"),
+        ("val/mAP_50", "mAP50", 100.0, "%"),
+        ("val/MOTA", "MOTA", 1.0, "%"),
+        ("val/IDF1", "IDF1", 1.0, "%"),
+    )
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []  # what was printed (for tests and notebooks)
+
+    def on_validation_end(self, trainer, pl_module) -> None:  # every val/* logged by now
+        if trainer.sanity_checking or not trainer.is_global_zero:
+            return
+        metrics = trainer.callback_metrics
+        parts = []
+        for key, label, scale, unit in self.KEYS:
+            if key in metrics:
+                parts.append(f"{label} {float(metrics[key]) * scale:.1f} {unit}")
+        if parts:
+            line = f"stcmot: epoch {trainer.current_epoch} validation: {', '.join(parts)}"
+            self.lines.append(line)
+            import sys
+
+            print(line, file=sys.stderr, flush=True)

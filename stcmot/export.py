@@ -14,6 +14,7 @@ Decoding (sigmoid, NMS, top-K) stays outside the graph.
 from __future__ import annotations
 
 import os
+import warnings
 from pathlib import Path
 
 import torch
@@ -82,7 +83,17 @@ def export_onnx(
     graph = StreamingGraph(net).eval()
     inputs = example_inputs(net, input_size)
     try:
-        with torch.no_grad():
+        with torch.no_grad(), warnings.catch_warnings():
+            # the graph is traced at one input size on purpose: the shape checks the tracer
+            # turns into constants, the constant folding it skips and the instance norm (which
+            # has no running statistics: train and eval are the same) are expected here
+            warnings.filterwarnings("ignore", category=torch.jit.TracerWarning)
+            warnings.filterwarnings("ignore", message=r"Constant folding - Only steps=1")
+            warnings.filterwarnings(
+                "ignore",
+                message=r"ONNX export mode is set to TrainingMode.EVAL, but operator "
+                r"'instance_norm'",
+            )
             torch.onnx.export(
                 graph,
                 inputs,

@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -92,7 +93,10 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
         TQDMProgressBar,
     )
 
-    from stcmot.callbacks import EMA, AtomicCheckpointIO, SaveLast
+    from stcmot._framework import quiet
+    from stcmot.callbacks import EMA, AtomicCheckpointIO, SaveLast, ValidationSummary
+
+    quiet()
 
     cb = cfg.callbacks
     ck = cb.checkpoint
@@ -140,6 +144,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
     tracking = _validation_tracking(cfg)
     if tracking is not None:
         callbacks.append(tracking)
+    callbacks.append(ValidationSummary())  # one line per validation on stderr
     if fitting and cfg.optim.get("ema_decay"):
         # after the tracking callback: its validation tracking runs with the averaged weights,
         # which this one swaps out again at the end of the validation epoch
@@ -253,6 +258,12 @@ def fit(
         module.net.load_state_dict(network_state(state), strict=False)
     if run_dir is None:
         run_dir = start_run(cfg, "fit", name)
+    if os.environ.get("LOCAL_RANK", "0") == "0":
+        print(
+            f"stcmot: training in {run_dir} (config.yaml, checkpoints/, logs/)",
+            file=sys.stderr,
+            flush=True,
+        )
     trainer = make_trainer(cfg, run_dir, fitting=True)
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes

@@ -84,13 +84,21 @@ class PairDataModule(L.LightningDataModule):
         for split, conf in (("train", train), ("val", val)):
             root = getattr(self.config, split)
             if root:  # a cache: generated on first use, again when data.synth changes
-                ensure_synthesized(root, conf)
+                ensure_synthesized(root, conf, progress="bar")
 
     def _labelled(self, split: str) -> tuple[list[LabelledSequence], list[int]]:
         root = getattr(self.config, split)
         if not root:
             raise DataError(f"the recipe has no data.{split} root", field=f"data.{split}")
         names = getattr(self.config, f"{split}_sequences")
+        if not Path(root).exists():
+            raise DataError(
+                f"data set root does not exist: point data.{split}=/path/to/it at your copy, or "
+                "set $STCMOT_DATA to the folder holding it (the bundled recipes read "
+                "$STCMOT_DATA, default ./data)",
+                file=root,
+                field=f"data.{split}",
+            )
         seqs = load_sequences(
             root, self.config.format, sequences=names, require_images=self.config.require_images
         )

@@ -169,7 +169,10 @@ def generate_sequence(config: SynthConfig, index: int) -> SynthSequence:
 
 
 def synthesize(
-    out_dir: str | os.PathLike, config: SynthConfig | None = None, *, progress: bool = False
+    out_dir: str | os.PathLike,
+    config: SynthConfig | None = None,
+    *,
+    progress: bool | str = False,
 ) -> list[Path]:
     """Write ``config.sequences`` sequences under ``out_dir`` in the VisDrone2019-MOT layout.
 
@@ -183,7 +186,8 @@ def synthesize(
     Args:
         out_dir: the data set root (created if missing).
         config: what to generate (defaults: :class:`SynthConfig`).
-        progress: print one line per sequence to stderr.
+        progress: ``True``: one line per sequence on stderr; ``"bar"``: a progress bar on
+            stderr (one line when stderr is not a terminal).
 
     Returns:
         The sequence image folders, ``out_dir/sequences/synth_0000`` ...
@@ -200,6 +204,18 @@ def synthesize(
         p.mkdir(parents=True, exist_ok=True)
     params = [int(cv2.IMWRITE_JPEG_QUALITY), int(config.jpeg_quality)]
     paths, facts = [], []
+    bar = None
+    if progress == "bar":
+        from tqdm import tqdm
+
+        bar = tqdm(
+            total=config.sequences,
+            desc=f"stcmot: writing {out}",
+            unit="seq",
+            file=sys.stderr,
+            disable=None,
+            leave=False,
+        )
     for i in range(config.sequences):
         start = time.perf_counter()
         seq = generate_sequence(config, i)
@@ -234,13 +250,17 @@ def synthesize(
                 "lookalike_ids": seq.lookalikes.tolist(),
             }
         )
-        if progress:
+        if bar is not None:
+            bar.update(1)
+        elif progress:
             print(
                 f"{seq.name}: {seq.num_frames} frames, {facts[-1]['boxes']} boxes, "
                 f"{facts[-1]['tracks']} tracks{', night' if seq.night else ''} "
                 f"({time.perf_counter() - start:.1f} s)",
                 file=sys.stderr,
             )
+    if bar is not None:
+        bar.close()
     with atomic_write(out / "synth.json", "w") as fh:
         json.dump(
             {
@@ -342,7 +362,9 @@ def _remove_previous(out: Path) -> None:
     shutil.rmtree(out / _TMP, ignore_errors=True)
 
 
-def ensure_synthesized(out_dir: str | os.PathLike, config: SynthConfig) -> bool:
+def ensure_synthesized(
+    out_dir: str | os.PathLike, config: SynthConfig, *, progress: bool | str = False
+) -> bool:
     """Write the data set unless ``out_dir`` already holds exactly this one (a cache).
 
     * ``out_dir`` missing: generate it.
@@ -352,6 +374,9 @@ def ensure_synthesized(out_dir: str | os.PathLike, config: SynthConfig) -> bool:
       outputs without ``synth.json``, which is written last): its ``synth_*`` outputs are
       deleted and it is generated again, with a :class:`~stcmot.errors.DataWarning`.
     * a folder without ``synth_*`` outputs (a user's own data): kept as it is.
+
+    Args:
+        progress: say so on stderr when it writes (``"bar"``: with a progress bar).
 
     Returns:
         True when the data set was (re)generated.
@@ -385,7 +410,15 @@ def ensure_synthesized(out_dir: str | os.PathLike, config: SynthConfig) -> bool:
             f"{out}: the synthetic data set {why}: generating it again", DataWarning, stacklevel=2
         )
         _remove_previous(out)
-    synthesize(out, config)
+    if progress:
+        print(
+            f"stcmot: writing the synthetic data set {out} ({config.sequences} "
+            f"sequence{'s' if config.sequences != 1 else ''} of {config.frames} frames, "
+            f"{config.size[0]}x{config.size[1]}; kept for later runs)",
+            file=sys.stderr,
+            flush=True,
+        )
+    synthesize(out, config, progress=progress)
     return True
 
 
