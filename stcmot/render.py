@@ -154,6 +154,72 @@ def project_embeddings(embeddings: np.ndarray, method: str = "auto") -> tuple[np
     return x @ vt[:2].T, "PCA"
 
 
+def matched_gt_ids(
+    frames: np.ndarray,
+    boxes_xywh: np.ndarray,
+    gt_frames: np.ndarray,
+    gt_ids: np.ndarray,
+    gt_boxes_xywh: np.ndarray,
+    iou: float = 0.5,
+) -> np.ndarray:
+    """The ground-truth identity of each tracked box: per frame, the one-to-one assignment of
+    largest total IoU (at least ``iou``); -1 for a box matched to no ground truth.
+
+    Args:
+        frames, boxes_xywh: (N,) and (N, 4) the tracked boxes.
+        gt_frames, gt_ids, gt_boxes_xywh: (G,), (G,) and (G, 4) the ground truth.
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    out = np.full(len(frames), -1, np.int64)
+    if len(frames) == 0 or len(gt_frames) == 0:
+        return out
+
+    def xyxy(b):
+        b = np.asarray(b, np.float64)
+        return np.concatenate([b[:, :2], b[:, :2] + b[:, 2:]], axis=1)
+
+    hyp, gt = xyxy(boxes_xywh), xyxy(gt_boxes_xywh)
+    order, gorder = np.argsort(frames, kind="stable"), np.argsort(gt_frames, kind="stable")
+    fs = np.asarray(frames)[order]
+    gfs = np.asarray(gt_frames)[gorder]
+    for f in np.unique(fs):  # one small IoU matrix per frame, vectorized inside
+        hi = order[np.searchsorted(fs, f) : np.searchsorted(fs, f, "right")]
+        gi = gorder[np.searchsorted(gfs, f) : np.searchsorted(gfs, f, "right")]
+        if len(gi) == 0:
+            continue
+        a, b = hyp[hi][:, None], gt[gi][None]
+        inter = np.clip(
+            np.minimum(a[..., 2:], b[..., 2:]) - np.maximum(a[..., :2], b[..., :2]), 0, None
+        ).prod(-1)
+        union = (a[..., 2:] - a[..., :2]).prod(-1) + (b[..., 2:] - b[..., :2]).prod(-1) - inter
+        m = np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+        rows, cols = linear_sum_assignment(-m)
+        ok = m[rows, cols] >= iou
+        out[hi[rows[ok]]] = np.asarray(gt_ids)[gi[cols[ok]]]
+    return out
+
+
+def nearest_neighbour_accuracy(embeddings: np.ndarray, labels: np.ndarray) -> tuple[float, int]:
+    """How well the embeddings separate identities: the share of boxes whose nearest other box
+    (cosine similarity) has the same label, over the boxes whose label has at least two boxes
+    (labels < 0 are left out). Returns ``(accuracy in [0, 1], boxes counted)``; NaN when none."""
+    x = np.asarray(embeddings, np.float64)
+    y = np.asarray(labels)
+    keep = y >= 0
+    x, y = x[keep], y[keep]
+    uniq, counts = np.unique(y, return_counts=True)
+    counted = np.isin(y, uniq[counts >= 2])
+    if counted.sum() == 0:
+        return float("nan"), 0
+    x = x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)
+    sim = x @ x.T  # (N, N)
+    np.fill_diagonal(sim, -np.inf)
+    nearest = sim.argmax(axis=1)
+    hits = y[nearest] == y
+    return float(hits[counted].mean()), int(counted.sum())
+
+
 def embedding_plot(
     embeddings: np.ndarray,
     ids: np.ndarray,
@@ -162,35 +228,120 @@ def embedding_plot(
     method: str = "auto",
     size: int = 640,
     max_ids: int = 30,
+    label: str = "track id",
+    note: str = "",
 ) -> str:
-    """A PNG scatter of the embeddings of the ``max_ids`` longest tracks, one colour per id.
+    """A PNG scatter of the embeddings of the ``max_ids`` most frequent ``ids`` (negative ids
+    left out), one colour per id; ``label`` says what the ids are (``track id`` or
+    ``ground-truth id``), ``note`` is written under the title (a separation measure).
 
     Returns the projection used (``PCA`` or ``t-SNE``).
     """
     import cv2
 
     ids = np.asarray(ids)
-    uniq, counts = np.unique(ids, return_counts=True)
-    keep_ids = uniq[np.argsort(-counts)[:max_ids]]
-    keep = np.isin(ids, keep_ids)
+    valid = ids >= 0
+    uniq, counts = np.unique(ids[valid], return_counts=True)
+    keep_ids = uniq[np.argsort(-counts, kind="stable")[:max_ids]]
+    keep = valid & np.isin(ids, keep_ids)
     pts, name = project_embeddings(embeddings[keep], method)
     canvas = np.full((size, size, 3), 255, np.uint8)
     if len(pts):
         lo, hi = pts.min(0), pts.max(0)
-        xy = ((pts - lo) / np.maximum(hi - lo, 1e-9) * (size - 40) + 20).astype(np.int32)
+        xy = ((pts - lo) / np.maximum(hi - lo, 1e-9) * (size - 60) + 40).astype(np.int32)
         for (x, y), c in zip(xy, id_colors(ids[keep]), strict=True):
             cv2.circle(canvas, (int(x), int(y)), 3, tuple(int(v) for v in c), -1, cv2.LINE_AA)
-    cv2.putText(
-        canvas,
-        f"{name} of ReID embeddings, {len(keep_ids)} identities",
-        (10, 16),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        0.45,
-        (0, 0, 0),
-        1,
-        cv2.LINE_AA,
-    )
+    lines = [f"{name} of ReID embeddings, {len(keep_ids)} identities, coloured by {label}"]
+    if note:
+        lines.append(note)
+    for i, text in enumerate(lines):
+        cv2.putText(
+            canvas,
+            text,
+            (10, 16 + 16 * i),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.4,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     ok, data = cv2.imencode(".png", canvas)
     if ok:
         atomic_write_bytes(path, data.tobytes())
     return name
+
+
+def training_curves(
+    run: str | os.PathLike, path: str | os.PathLike | None = None, *, size=(9.0, 6.0)
+) -> Path:
+    """A PNG of a fit run's curves from its ``logs/version_*/metrics.csv`` (every version, so
+    a resumed run is one curve): the training loss terms by step, the validation losses and
+    scores by epoch. Needs matplotlib (``pip install -e ".[plot]"``).
+
+    Returns the PNG's path (default ``<run>/curves.png``).
+
+    Raises:
+        StcmotError: no metrics.csv, or matplotlib is missing.
+    """
+    import csv
+
+    from stcmot.errors import StcmotError
+
+    run = Path(run)
+    files = sorted(run.glob("logs/version_*/metrics.csv"))
+    if not files:
+        raise StcmotError("no logs/version_*/metrics.csv in the run folder", file=run)
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise StcmotError('training curves need matplotlib: pip install -e ".[plot]"') from None
+    rows = []
+    for f in files:
+        with open(f, newline="") as fh:
+            rows += list(csv.DictReader(fh))
+
+    def series(key: str, by: str):
+        pts = [
+            (float(r[by]), float(r[key]))
+            for r in rows
+            if r.get(key) not in (None, "") and r.get(by) not in (None, "")
+        ]
+        return np.array(pts).reshape(-1, 2)
+
+    train_keys = sorted({k for r in rows for k in r if k.startswith("train/") and r[k] != ""})
+    score_keys = [
+        k
+        for k in ("val/f1", "val/precision", "val/recall", "val/mAP_50")
+        if any(r.get(k) for r in rows)
+    ]
+    track_keys = [k for k in ("val/MOTA", "val/IDF1") if any(r.get(k) for r in rows)]
+    loss_keys = [k for k in ("val/loss", "val/hm", "val/wh") if any(r.get(k) for r in rows)]
+    fig, axes = plt.subplots(2, 2, figsize=size)
+    panels = [
+        (axes[0, 0], train_keys, "step", "training losses"),
+        (axes[0, 1], loss_keys, "epoch", "validation losses"),
+        (axes[1, 0], score_keys, "epoch", "validation detection (0..1)"),
+        (axes[1, 1], track_keys, "epoch", "validation tracking (%)"),
+    ]
+    for ax, keys, by, title in panels:
+        for k in keys:
+            pts = series(k, by)
+            if len(pts):
+                ax.plot(pts[:, 0], pts[:, 1], marker="." if by == "epoch" else None, label=k)
+        ax.set_title(title)
+        ax.set_xlabel(by)
+        if keys:
+            ax.legend(fontsize=7)
+    fig.suptitle(f"{run.name}: training curves")
+    fig.tight_layout()
+    out = Path(path) if path is not None else run / "curves.png"
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(out, buf.getvalue())
+    return out

@@ -123,6 +123,28 @@ def track_source(
     )
 
 
+def _plot_embeddings(src: Source, res: SequenceResult, path: Path) -> float | None:
+    """The embedding picture of a tracked sequence: coloured by ground-truth identity (each
+    tracked box's matched GT id) with the nearest-neighbour GT-identity accuracy when the
+    source has ground truth, else by track id. Returns the accuracy (None without GT)."""
+    from stcmot.render import embedding_plot, matched_gt_ids, nearest_neighbour_accuracy
+
+    ann = src.annotations
+    if ann is None or len(ann) == 0:
+        embedding_plot(res.embeddings, res.ids, path)
+        return None
+    objects = (ann.track_id > 0) & (ann.category > 0)
+    gt_ids = matched_gt_ids(
+        res.frames, res.boxes_xywh, ann.frame[objects], ann.track_id[objects], ann.boxes[objects]
+    )
+    acc, n = nearest_neighbour_accuracy(res.embeddings, gt_ids)
+    k = len(np.unique(gt_ids[gt_ids >= 0]))
+    note = f"nearest-neighbour GT-identity accuracy {100 * acc:.1f} % ({n} boxes, {k} identities)"
+    embedding_plot(res.embeddings, gt_ids, path, label="ground-truth id", note=note)
+    print(f"{src.name}: embeddings: {note} -> {path}", file=sys.stderr)
+    return acc
+
+
 def _is_generator(fn) -> bool:
     import inspect
 
@@ -197,7 +219,7 @@ def run_tracking(
             target, res.frames, res.ids, res.boxes_xywh, res.scores, res.classes, format=fmt
         )
         if video:
-            from stcmot.render import embedding_plot, render_sequence
+            from stcmot.render import render_sequence
 
             images = (
                 src.frames()
@@ -214,7 +236,7 @@ def run_tracking(
                 folder / f"{src.name}_strip.png",
             )
             if res.embeddings is not None and len(res.embeddings):
-                embedding_plot(res.embeddings, res.ids, folder / f"{src.name}_embeddings.png")
+                _plot_embeddings(src, res, folder / f"{src.name}_embeddings.png")
         fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
         print(
             f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, {fps:.1f} frames/s -> {target}",

@@ -35,6 +35,7 @@ VERBS = {
     ),
     "list": ("stcmot.cli.listing", "list registered plugins or bundled recipes"),
     "print-recipe": ("stcmot.cli.print_recipe", "print a recipe resolved and validated"),
+    "curves": ("stcmot.cli.curves", "plot a fit run's training curves (PNG; needs .[plot])"),
     "version": ("stcmot.cli.version", "print versions"),
 }
 _DESCRIBED = ("fit", "validate", "test")  # their --help repeats the help line

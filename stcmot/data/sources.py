@@ -46,6 +46,8 @@ class Source:
         detections: frame f -> (n, 6) float64 rows ``x1, y1, x2, y2, score, class`` in image
             pixels (detection files only).
         path: the video file, image folder, data set root or detection file.
+        annotations: the ground truth of a data set's sequence (``Annotations``), else None:
+            ``stcmot track --video`` then colours the embedding plot by ground-truth identity.
     """
 
     name: str
@@ -53,6 +55,7 @@ class Source:
     frames: Any = None
     detections: dict[int, np.ndarray] = field(default_factory=dict)
     path: Path | None = None
+    annotations: Any = None
 
 
 def _natural_key(path: Path) -> list:
@@ -158,7 +161,8 @@ def model_sources(source: str | os.PathLike) -> list[Source]:
     from stcmot.data import load_sequences
 
     return [
-        Source(seq.name, seq.num_frames, seq.read_frame, path=path) for seq in load_sequences(path)
+        Source(seq.name, seq.num_frames, seq.read_frame, path=path, annotations=seq.annotations)
+        for seq in load_sequences(path)
     ]
 
 
