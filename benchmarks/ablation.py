@@ -386,7 +386,11 @@ def report(docs: list[dict], arms: list[str]) -> str:
     for d in docs:
         by_arm.setdefault(d["arm"], {})[d["seed"]] = d
     arms = [a for a in arms if a in by_arm]
-    tests = list(dict.fromkeys(t for d in docs for t in d["tests"]))
+    known = [t.name for t in STANDARD_TESTS]
+    tests = sorted(
+        dict.fromkeys(t for d in docs for t in d["tests"]),
+        key=lambda t: known.index(t) if t in known else len(known),
+    )
     commits = sorted({(d["commit"][:10] + ("+dirty" if d.get("dirty") else "")) for d in docs})
     machines = sorted({f"{d['machine']} ({d['precision']})" for d in docs})
     minutes = [d["fit_minutes"] for d in docs if not d.get("resumed")]
