@@ -4,7 +4,8 @@ from stcmot._registry import Registry
 
 NECKS = Registry(
     "necks",
-    contract="neck(in_channels, strides, **kwargs) -> nn.Module to a stride-4 map",
+    contract="neck(in_channels=[...], strides=[...], out_channels=F, **kwargs) -> nn.Module "
+    "fusing the feature list to one (B, F, H/4, W/4) map; .out_channels",
     builtins=("stcmot.necks.upsample",),
 )
 
