@@ -179,6 +179,16 @@ class Registry:
                     f"(parameters: {', '.join(accepted) or 'none'})",
                     field=key,
                 )
+        from stcmot._typecheck import describe, matches, parameter_types, type_name
+
+        types_ = parameter_types(fn)
+        for key, value in kwargs.items():
+            tp = types_.get(key)
+            if value is not None and tp is not None and not matches(value, tp):
+                raise RegistryError(
+                    f"{self.singular} {name!r}: expected {type_name(tp)}, got {describe(value)}",
+                    field=key,
+                )
 
     def build(self, spec: Any, *, offer: Mapping[str, Any] | None = None, **extra: Any) -> Any:
         """Build from a name, a ``{name: ..., **kwargs}`` mapping, or pass a built object through.

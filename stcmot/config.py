@@ -325,12 +325,15 @@ class KwargsOf:
         construct: also call ``target(**value)`` so that its own checks run (a dataclass's
             ``__post_init__``): an error naming a field is reported at ``section.field``.
         what: how the message names a key that is not a parameter.
+        also: values a key accepts besides its annotated type (``{"precision": ("auto",)}``:
+            a value the library resolves before the call).
     """
 
     target: str
     exclude: tuple[str, ...] = ()
     construct: bool = False
     what: str = ""
+    also: tuple[tuple[str, tuple], ...] = ()
 
     def resolve(self):
         import importlib
@@ -566,12 +569,22 @@ class _Build:
 
     def kwargs(self, value: dict, marker: KwargsOf, key: str) -> dict:
         if self.signatures:
+            from stcmot._typecheck import describe, matches, parameter_types, type_name
+
             accepted = marker.accepted()
             for k in value:
                 if k not in accepted:
                     hint = did_you_mean(str(k), accepted, cutoff=0.6)
                     what = marker.what or f"not an argument of {marker.target.split(':')[-1]}"
                     self.fail(f"{what}{hint}", f"{key}.{k}")
+            types_ = parameter_types(marker.resolve())
+            also = dict(marker.also)
+            for k, v in value.items():
+                tp = types_.get(k)
+                if v in also.get(k, ()):
+                    continue
+                if v is not None and tp is not None and not matches(v, tp):
+                    self.fail(f"expected {type_name(tp)}, got {describe(v)}", f"{key}.{k}")
             if marker.construct:
                 self.construct(marker.resolve(), dict(value), key)
         return copy.deepcopy(value)

@@ -68,6 +68,24 @@ class EvalConfig:
     track_every_n_epochs: int = 0
 
 
+# lightning.Trainer's documented ranges of the counts a recipe sets (its own checks run only
+# when the Trainer is built, after the run folder and the data)
+_TRAINER_RANGES = (
+    ("max_epochs", -1, "an integer >= -1 (-1: no limit)"),
+    ("max_steps", -1, "an integer >= -1 (-1: no limit)"),
+    ("min_epochs", 0, "an integer >= 0"),
+    ("min_steps", 0, "an integer >= 0"),
+    ("check_val_every_n_epoch", 1, "an integer >= 1"),
+    ("log_every_n_steps", 1, "an integer >= 1"),
+    ("accumulate_grad_batches", 1, "an integer >= 1"),
+    ("num_sanity_val_steps", -1, "an integer >= -1"),
+    ("limit_train_batches", 0, "a number >= 0 (a count, or a fraction <= 1)"),
+    ("limit_val_batches", 0, "a number >= 0 (a count, or a fraction <= 1)"),
+    ("limit_test_batches", 0, "a number >= 0 (a count, or a fraction <= 1)"),
+    ("devices", 1, "a device count >= 1, a list or 'auto'"),
+)
+
+
 @dataclass(frozen=True)
 class Recipe:
     """A whole recipe: the sections above plus the trainer and the tracker."""
@@ -82,7 +100,13 @@ class Recipe:
     optim: OptimConfig = field(default_factory=OptimConfig)
     # lightning.Trainer(**trainer)
     trainer: Annotated[
-        dict, KwargsOf("lightning:Trainer", what="not a lightning.Trainer argument")
+        dict,
+        KwargsOf(
+            "lightning:Trainer",
+            what="not a lightning.Trainer argument",
+            # stcmot resolves precision "auto" by the machine (docs/recipes.md)
+            also=(("precision", ("auto",)),),
+        ),
     ] = field(default_factory=dict)
     callbacks: CallbacksConfig = field(default_factory=CallbacksConfig)
     logger: Literal["csv", "tensorboard", "none"] = "csv"
@@ -93,6 +117,13 @@ class Recipe:
     run: RunConfig = field(default_factory=RunConfig)
 
     def __post_init__(self) -> None:
+        for key, lowest, meaning in _TRAINER_RANGES:
+            value = self.trainer.get(key)
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and value < lowest:
+                raise StcmotError(
+                    f"expected {meaning}, got {value} (lightning.Trainer's range)",
+                    field=f"trainer.{key}",
+                )
         weights = (self.model.loss or {}).get("hm_class_weights")
         if weights is not None and weights != "balanced":
             n = self.data.num_classes
