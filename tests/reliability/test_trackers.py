@@ -24,6 +24,8 @@ from ._helpers import cli, nothing_left, user_error
 SETTINGS = {
     "bytetrack": {"bytetrack-iou": {"mode": "iou"}, "bytetrack-reid": {"mode": "reid"}},
     "sort": {"sort": {"max_age": 3, "min_hits": 1}},
+    # official min_hits 3: a track born after frame 3 is reported at its 4th detection
+    "ocsort": {"ocsort": {"min_hits": 1}, "ocsort-byte": {"min_hits": 1, "use_byte": True}},
 }
 SPECS = {
     key: {"name": name, **params}
