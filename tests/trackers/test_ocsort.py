@@ -207,3 +207,52 @@ def test_camera_motion_moves_states_and_observations():
     ids = [t.update(np.array(b).reshape(-1, 6), frame).ids.tolist() for b in boxes]
     assert ids == [[1]] * 4 + [[], []] + [[1]] * 2
     np.testing.assert_allclose(t._pools[0]["mean"][0, 4], 0.0, atol=1.0)  # parked: no motion
+
+
+# -- integration: the CLI, recipes and validation tracking reach it by name ---------------------
+def _write_dets(path: Path, frames: list[np.ndarray]) -> None:
+    """MOT-style detection rows ``frame,-1,x,y,w,h,score,class,-1,-1`` (class: VisDrone 4)."""
+    rows = [
+        f"{f},-1,{b[0]:.2f},{b[1]:.2f},{b[2] - b[0]:.2f},{b[3] - b[1]:.2f},{b[4]:.4f},4,-1,-1"
+        for f, arr in enumerate(frames, 1)
+        for b in arr
+    ]
+    path.write_text("\n".join(rows) + "\n")
+
+
+def test_track_cli_with_tracker_overrides(tmp_path):
+    from stcmot.cli import main
+    from stcmot.eval.results import read_results
+
+    # two cars, one of them low-scored in frames 6-9 (the BYTE stage keeps it)
+    frames = [
+        np.array([_box(100 + 3 * f)[:5], _box(300 - 2 * f, score=0.3 if 5 <= f < 9 else 0.9)[:5]])
+        for f in range(14)
+    ]
+    (tmp_path / "dets").mkdir()
+    _write_dets(tmp_path / "dets" / "seq.txt", frames)
+    args = ["track", "--detections", str(tmp_path / "dets"), "--tracker", "ocsort"]
+    args += ["--no-progress", "tracker.use_byte=true", "tracker.per_class=true"]
+    assert main([*args, "--out", str(tmp_path / "out")]) == 0
+    res = read_results(tmp_path / "out" / "seq.txt", "visdrone")
+    t = build("ocsort", use_byte=True, per_class=True)
+    want = [(f, i) for f, arr in enumerate(frames, 1) for i in t.update(np.round(arr, 2)).ids]
+    got = sorted(zip(res.frame.tolist(), res.track_id.tolist(), strict=True))
+    assert got == sorted(want) and {i for _, i in got} == {1, 2}
+
+
+def test_recipe_section_and_validation_tracking():
+    from omegaconf import OmegaConf
+
+    from stcmot.callbacks import ValidationTracking
+    from stcmot.config import load_recipe
+    from stcmot.trackers import TRACKERS
+
+    over = ["tracker.name=ocsort", "tracker.use_byte=true", "tracker.delta_t=2"]
+    cfg = load_recipe("synthetic", [*over, "data.val=some/val"], plugins=None)
+    assert OmegaConf.to_container(cfg.tracker) == {"name": "ocsort", "use_byte": True, "delta_t": 2}
+    cb = ValidationTracking.from_recipe(OmegaConf.to_container(cfg, resolve=True))
+    tracker = TRACKERS.build(dict(cb.tracker))  # what the validation tracking builds
+    assert type(tracker).__name__ == "OCSort" and tracker.use_byte and tracker.delta_t == 2
+    with pytest.raises(StcmotError, match="did you mean 'inertia'"):
+        load_recipe("synthetic", ["tracker.name=ocsort", "tracker.inertial=0.3"], plugins=None)
