@@ -5,6 +5,7 @@ Usage::
     python benchmarks/trackers.py                        # UAVDT M0101 M0702 M0704 M1006
     python benchmarks/trackers.py --sequences M0101 --runs 1 --scaling 10,100
     python benchmarks/trackers.py --only "bytetrack iou,trackers ByteTrack"
+    python benchmarks/trackers.py --only "ocsort,trackers OC-SORT" --peer-python ../venv-peer/bin/python
 
 The stream: noisy detections made from the real UAVDT ground truth (``--root``, default
 ``../shared/data/uavdt``) by ``tests/trackers/_noisy_dets.py`` (seeded: 10 % of the boxes
@@ -21,7 +22,10 @@ IoU with threshold 0.7 (IoU >= 0.3), ``initialization_delay`` 2, and reports the
 in the current frame (the matched detection's box). Peers that are not installed are listed with
 the command that installs them (``pip install trackers "supervision<0.31"`` and
 ``pip install --no-deps norfair``: supervision 0.31 dropped ``sv.ByteTrack``, and norfair's
-pinned dependencies conflict with ours).
+pinned dependencies conflict with ours). ``--peer-python PYTHON`` runs the Roboflow peers that
+are not importable here in that interpreter instead (an environment made with ``python -m venv
+ENV && ENV/bin/pip install trackers "supervision<0.31"``, without stcmot or torch), through
+``benchmarks/_peer.py``: the same streams, the same timing rule, scored here.
 
 Then the scaling table: synthetic constant-velocity boxes at about 10, 100 and 1000 boxes per
 frame (the canvas grows with the count, so that the density stays UAV-like), ms per update.
@@ -31,7 +35,9 @@ from __future__ import annotations
 
 import argparse
 import importlib.metadata
+import subprocess
 import sys
+import tempfile
 import time
 import warnings
 from collections.abc import Callable
@@ -63,13 +69,15 @@ class Entry:
     """One tracker configuration: how to build it, feed it and read what it reports."""
 
     label: str
-    family: str  # "bytetrack", "sort" or "other": the goal compares ByteTracks
+    family: str  # "bytetrack", "sort", "ocsort" or "other": the goals compare within a family
     ours: bool
     version: str
     make: Callable[[], object]
     prepare: Callable[[list[np.ndarray]], list]  # per-frame inputs, built before timing
     step: Callable[[object, object], object]  # one update call, returns its raw output
     parse: Callable[[object], tuple[np.ndarray, np.ndarray]]  # raw output -> (ids, xyxy)
+    # (streams, runs) -> (median seconds, outputs): a peer run in another interpreter
+    remote: Callable[[list, int], tuple[float, list]] | None = None
 
 
 def _ours(label: str, family: str, name: str, **params) -> Entry:
@@ -122,6 +130,33 @@ def _roboflow(label: str, family: str, cls: str) -> Entry:
         lambda t, d: t.update(d),
         _sv_parse,
     )
+
+
+def _remote_roboflow(label: str, family: str, cls: str, python: str) -> Entry:
+    """A Roboflow ``trackers`` class run by ``python`` (benchmarks/_peer.py): its update
+    calls timed there, its outputs scored here."""
+
+    def remote(streams: list[list[np.ndarray]], runs: int) -> tuple[float, list]:
+        with tempfile.TemporaryDirectory() as tmp:
+            src, dst = Path(tmp) / "streams.npz", Path(tmp) / "out.npz"
+            arrays = {}
+            for i, frames in enumerate(streams):
+                arrays[f"rows_{i}"] = np.concatenate([np.reshape(d, (-1, 6)) for d in frames])
+                arrays[f"frame_{i}"] = np.repeat(np.arange(len(frames)), [len(d) for d in frames])
+                arrays[f"n_frames_{i}"] = np.array(len(frames))
+            np.savez(src, **arrays)
+            cmd = [python, str(HERE / "_peer.py"), cls, str(src), str(dst), str(runs)]
+            subprocess.run(cmd, check=True)
+            out = np.load(dst)
+            entry.version = f"trackers {out['version']}"
+            outputs = []
+            for i, frames in enumerate(streams):
+                ids, boxes, frame = out[f"ids_{i}"], out[f"boxes_{i}"], out[f"frame_{i}"]
+                outputs.append([(ids[frame == f], boxes[frame == f]) for f in range(len(frames))])
+            return median(out["seconds"].tolist()), outputs
+
+    entry = Entry(label, family, False, "trackers", None, None, None, lambda out: out, remote)
+    return entry
 
 
 def _supervision() -> Entry:
@@ -196,13 +231,25 @@ PEERS: dict[str, tuple[Callable[[], Entry], str]] = {
         lambda: _roboflow("trackers SORT", "sort", "SORTTracker"),
         'pip install trackers "supervision<0.31"',
     ),
+    "trackers OC-SORT": (
+        lambda: _roboflow("trackers OC-SORT", "ocsort", "OCSORTTracker"),
+        'pip install trackers "supervision<0.31"',
+    ),
     "sv.ByteTrack": (_supervision, 'pip install "supervision<0.31"'),
     "norfair (IoU)": (_norfair, "pip install --no-deps norfair"),
 }
 
 
-def entries(only: set[str] | None) -> tuple[list[Entry], list[str]]:
-    """Our configurations and the importable peers; lines for the peers that are missing."""
+ROBOFLOW = {  # the Roboflow peers: label -> (family, class in `trackers`)
+    "trackers ByteTrack": ("bytetrack", "ByteTrackTracker"),
+    "trackers SORT": ("sort", "SORTTracker"),
+    "trackers OC-SORT": ("ocsort", "OCSORTTracker"),
+}
+
+
+def entries(only: set[str] | None, peer_python: str | None = None) -> tuple[list[Entry], list[str]]:
+    """Our configurations and the importable peers (the Roboflow ones that are not importable
+    run by ``peer_python`` when given); lines for the peers that are missing."""
     found = [
         _ours("bytetrack iou", "bytetrack", "bytetrack", mode="iou"),
         _ours("bytetrack iou per_class", "bytetrack", "bytetrack", mode="iou", per_class=True),
@@ -214,6 +261,8 @@ def entries(only: set[str] | None) -> tuple[list[Entry], list[str]]:
             low_match_lost=True,
         ),
         _ours("sort", "sort", "sort"),
+        _ours("ocsort", "ocsort", "ocsort"),  # official defaults (det_thresh 0.6)
+        _ours("ocsort use_byte", "ocsort", "ocsort", use_byte=True),
     ]
     missing = []
     for label, (factory, install) in PEERS.items():
@@ -222,12 +271,22 @@ def entries(only: set[str] | None) -> tuple[list[Entry], list[str]]:
         try:
             found.append(factory())
         except ImportError as exc:
+            if peer_python and label in ROBOFLOW:
+                found.append(_remote_roboflow(label, *ROBOFLOW[label], peer_python))
+                continue
             missing.append(f"{label}: not installed ({exc.name}); `{install}`")
         except AttributeError as exc:  # e.g. supervision >= 0.31 has no ByteTrack
             missing.append(f"{label}: not available ({exc}); `{install}`")
     if only:
         found = [e for e in found if e.label in only]
     return found, missing
+
+
+# the goal lines: our configurations compared with the fastest peer of their family
+GOALS = {
+    "bytetrack": ("bytetrack iou", "bytetrack iou low_match_lost"),
+    "ocsort": ("ocsort", "ocsort use_byte"),
+}
 
 
 def run_once(entry: Entry, streams: list[list[np.ndarray]]) -> tuple[float, list[list]]:
@@ -244,6 +303,8 @@ def run_once(entry: Entry, streams: list[list[np.ndarray]]) -> tuple[float, list
 
 
 def measure(entry: Entry, streams, runs: int) -> tuple[float, list[list]]:
+    if entry.remote is not None:
+        return entry.remote(streams, runs)
     run_once(entry, streams[:1])  # warm-up: imports, lazy caches, branch predictors
     times, outputs = [], []
     for _ in range(runs):
@@ -305,10 +366,15 @@ def main(argv=None) -> int:
     )
     parser.add_argument("--scaling-frames", type=int, default=100)
     parser.add_argument("--only", default="", help="comma-separated labels to run")
+    parser.add_argument(
+        "--peer-python",
+        default=None,
+        help="interpreter that runs the Roboflow peers not importable here",
+    )
     args = parser.parse_args(argv)
     only = {s.strip() for s in args.only.split(",") if s.strip()} or None
 
-    todo, missing = entries(only)
+    todo, missing = entries(only, args.peer_python)
     print(conditions())
     for line in missing:
         print(f"# {line}")
@@ -365,23 +431,26 @@ def main(argv=None) -> int:
                 f"median of {args.runs} run(s))",
             )
         )
-        peers = [r for r in results.values() if r[0].family == "bytetrack" and not r[0].ours]
-        for label in ("bytetrack iou", "bytetrack iou low_match_lost"):
-            ours = results.get(label)
-            if ours is None:
-                continue
-            if not peers:
-                print("\ngoal: no peer ByteTrack installed, nothing to compare (see the # lines)")
-                break
-            best = min(peers, key=lambda r: r[1])
-            speed = best[1] / ours[1]
-            accurate = ours[2].mota >= best[2].mota and ours[2].idf1 >= best[2].idf1
-            print(
-                f"\ngoal: {label} >= 3x the update throughput of the fastest peer ByteTrack "
-                f"({best[0].label}) with MOTA and IDF1 at least equal: {speed:.2f}x, MOTA "
-                f"{ours[2].mota:.1f} vs {best[2].mota:.1f}, IDF1 {ours[2].idf1:.1f} vs "
-                f"{best[2].idf1:.1f}: {verdict(speed >= 3 and accurate)}"
-            )
+        for family, labels in GOALS.items():
+            peers = [r for r in results.values() if r[0].family == family and not r[0].ours]
+            for label in labels:
+                ours = results.get(label)
+                if ours is None:
+                    continue
+                if not peers:
+                    print(
+                        f"\ngoal: no peer {family} installed, nothing to compare (see the # lines)"
+                    )
+                    break
+                best = min(peers, key=lambda r: r[1])
+                speed = best[1] / ours[1]
+                accurate = ours[2].mota >= best[2].mota and ours[2].idf1 >= best[2].idf1
+                print(
+                    f"\ngoal: {label} >= 3x the update throughput of the fastest peer {family} "
+                    f"({best[0].label}) with MOTA and IDF1 at least equal: {speed:.2f}x, MOTA "
+                    f"{ours[2].mota:.1f} vs {best[2].mota:.1f}, IDF1 {ours[2].idf1:.1f} vs "
+                    f"{best[2].idf1:.1f}: {verdict(speed >= 3 and accurate)}"
+                )
 
     sizes = [int(s) for s in args.scaling.split(",") if s.strip()]
     if sizes:

@@ -186,9 +186,8 @@ class OCSort(Tracker):
         # score bands in the detections' float32: a score printed 0.6000 is not > 0.6
         scores = dets.scores
         high = np.flatnonzero(scores > np.float32(self.det_thresh))
-        det_hi = np.concatenate(
-            [dets.boxes[high].astype(np.float64), scores[high, None].astype(np.float64)], axis=1
-        )  # (N, 5) x1, y1, x2, y2, score
+        det_hi = np.empty((len(high), 5))  # (N, 5) x1, y1, x2, y2, score
+        det_hi[:, :4], det_hi[:, 4] = dets.boxes[high], scores[high]
         pool["det"][:] = -1
 
         if len(pool):
@@ -200,62 +199,74 @@ class OCSort(Tracker):
             pool["time_since_update"] += 1
             if warp is not None:
                 self._warp(pool, warp)
-            pool.keep(np.isfinite(xysr_to_xyxy(pool["mean"])).all(1))  # official: NaN boxes go
-        trk_boxes = xysr_to_xyxy(pool["mean"])  # (T, 4) predictions
+            trk_boxes = xysr_to_xyxy(pool["mean"])  # (T, 4) predictions
+            finite = np.isfinite(trk_boxes).all(1)
+            if not finite.all():  # official: a track whose box is NaN is deleted
+                pool.keep(finite)
+                trk_boxes = trk_boxes[finite]
+        else:
+            trk_boxes = np.zeros((0, 4))
+        n_trk = len(pool)
         last_boxes = pool["last_obs"].copy()  # (T, 5) before this frame's updates (OCR)
+        prev = self._previous_obs(pool)  # (T, 5) the observations OCM starts from
 
         # stage 1: IoU + OCM against the predictions
-        m1 = self._associate(pool, det_hi, trk_boxes)
-        um_det = np.setdiff1d(np.arange(len(high)), m1[:, 0])
-        um_trk = np.setdiff1d(np.arange(len(pool)), m1[:, 1])
+        m1 = self._associate(pool, det_hi, trk_boxes, prev)
+        det_free, trk_free = np.ones(len(high), bool), np.ones(n_trk, bool)
+        det_free[m1[:, 0]] = trk_free[m1[:, 1]] = False
         matched_trk, matched_det = [m1[:, 1]], [high[m1[:, 0]]]
 
         asso = ASSO_FUNCS[self.asso_func]
-        if self.use_byte and len(um_trk):  # BYTE: low-score detections vs the predictions left
+        if self.use_byte and trk_free.any():  # BYTE: low-score dets vs the predictions left
             low = np.flatnonzero(
                 (scores > np.float32(LOW_SCORE)) & (scores < np.float32(self.det_thresh))
             )
             if len(low):
-                det_lo = dets.boxes[low].astype(np.float64)
-                m = self._second(asso, det_lo, trk_boxes[um_trk], thr)
+                um_trk = np.flatnonzero(trk_free)
+                m = self._second(asso, dets.boxes[low].astype(np.float64), trk_boxes[um_trk], thr)
                 matched_trk.append(um_trk[m[:, 1]])
                 matched_det.append(low[m[:, 0]])
-                um_trk = np.setdiff1d(um_trk, um_trk[m[:, 1]])
-        if len(um_det) and len(um_trk):  # OCR: high detections left vs the last observations
+                trk_free[um_trk[m[:, 1]]] = False
+        if det_free.any() and trk_free.any():  # OCR: high dets left vs the last observations
+            um_det, um_trk = np.flatnonzero(det_free), np.flatnonzero(trk_free)
             m = self._second(asso, det_hi[um_det], last_boxes[um_trk], thr)
             matched_trk.append(um_trk[m[:, 1]])
             matched_det.append(high[um_det[m[:, 0]]])
-            um_det = np.setdiff1d(um_det, um_det[m[:, 0]])
-            um_trk = np.setdiff1d(um_trk, um_trk[m[:, 1]])
+            det_free[um_det[m[:, 0]]] = trk_free[um_trk[m[:, 1]]] = False
 
-        rows, det_rows = np.concatenate(matched_trk), np.concatenate(matched_det)
+        rows = np.concatenate(matched_trk) if len(matched_trk) > 1 else matched_trk[0]
         if len(rows):
-            self._observe(pool, rows, dets, det_rows)
+            det_rows = np.concatenate(matched_det) if len(matched_det) > 1 else matched_det[0]
+            self._observe(pool, rows, dets, det_rows, prev[rows])
         # unmatched tracks: the filter saves its state at the first missed frame, for ORU
-        miss = um_trk[pool["observed"][um_trk]]
-        pool["frozen_mean"][miss] = pool["mean"][miss]
-        pool["frozen_cov"][miss] = pool["cov"][miss]
-        pool["frozen"][miss] = True
-        pool["observed"][miss] = False
+        miss = np.flatnonzero(trk_free & pool["observed"])
+        if len(miss):
+            pool["frozen_mean"][miss] = pool["mean"][miss]
+            pool["frozen_cov"][miss] = pool["cov"][miss]
+            pool["frozen"][miss] = True
+            pool["observed"][miss] = False
 
-        if len(um_det):  # new tracks, in detection order
-            self._start(pool, dets, high[um_det])
+        if det_free.any():  # new tracks, in detection order
+            self._start(pool, dets, high[det_free])
 
         out = np.flatnonzero(
             (pool["time_since_update"] < 1)
             & ((pool["hit_streak"] >= self.min_hits) | (self.frame_id <= self.min_hits))
         )
-        last = pool["last_obs"][out]
-        # official: the last observation; a track without one (its first frame) its state
-        box = np.where((last.sum(1) >= 0)[:, None], last[:, :4], xysr_to_xyxy(pool["mean"][out]))
+        box = pool["last_obs"][out, :4]
+        new = np.flatnonzero(pool["last_obs"][out].sum(1) < 0)
+        if len(new):  # official: the last observation; without one (a first frame) the state
+            box[new] = xysr_to_xyxy(pool["mean"][out[new]])
         tracks = Tracks(
             box.astype(np.float32),
-            pool["track_id"][out].copy(),
-            pool["score"][out].copy(),
-            pool["cls"][out].copy(),
-            pool["det"][out].copy(),
+            pool["track_id"][out],
+            pool["score"][out],
+            pool["cls"][out],
+            pool["det"][out],
         )
-        pool.keep(pool["time_since_update"] <= self.max_age)
+        alive = pool["time_since_update"] <= self.max_age
+        if not alive.all():
+            pool.keep(alive)
         return tracks
 
     # -- association ------------------------------------------------------------------------
@@ -273,11 +284,11 @@ class OCSort(Tracker):
         return out
 
     def _direction_cost(
-        self, pool: TrackStore, det_hi: np.ndarray, rows=None, cols=None
+        self, pool: TrackStore, det_hi: np.ndarray, prev: np.ndarray, rows=None, cols=None
     ) -> np.ndarray:
         """The OCM term of the first stage, ``inertia * score * (pi/2 - angle) / pi``, of the
-        detections ``rows`` and tracks ``cols`` (None: all): (N, T), or (K,) for pairs."""
-        prev = self._previous_obs(pool)  # (T, 5)
+        detections ``rows`` and tracks ``cols`` (None: all): (N, T), or (K,) for pairs;
+        ``prev`` (T, 5) are the tracks' :meth:`_previous_obs`."""
         velocity = pool["velocity"]
         if rows is not None:  # the pairs only
             det_hi, prev, velocity = det_hi[rows], prev[cols], velocity[cols]
@@ -295,7 +306,9 @@ class OCSort(Tracker):
         score = det_hi[:, 4] if rows is not None else det_hi[:, 4, None]
         return (valid * angle) * self.inertia * score
 
-    def _associate(self, pool: TrackStore, det_hi: np.ndarray, trk_boxes: np.ndarray):
+    def _associate(
+        self, pool: TrackStore, det_hi: np.ndarray, trk_boxes: np.ndarray, prev: np.ndarray
+    ):
         """The first stage (official ``associate``): (K, 2) ``(detection, track)`` matches.
 
         If every detection and track has at most one partner with IoU > ``iou_threshold``,
@@ -306,15 +319,14 @@ class OCSort(Tracker):
         n, t = len(det_hi), len(trk_boxes)
         if not n or not t:
             return np.zeros((0, 2), np.int64)
-        pairs = PairwiseIoU(det_hi[:, :4], trk_boxes)
         if n * t <= DENSE_PAIRS:
-            iou_dt = pairs.matrix if pairs.matrix is not None else iou(det_hi, trk_boxes)
+            iou_dt = iou(det_hi, trk_boxes)  # (N, T)
             above = iou_dt > thr
             if above.any() and above.sum(1).max() == 1 and above.sum(0).max() == 1:
-                return np.argwhere(above).astype(np.int64)
-            return _max_assignment(iou_dt + self._direction_cost(pool, det_hi), thr)
+                return np.argwhere(above)
+            return _max_assignment(iou_dt + self._direction_cost(pool, det_hi, prev), thr)
         # a large frame: the overlapping pairs only (the other pairs count as value 0)
-        r, c, v = pairs.overlaps()
+        r, c, v = PairwiseIoU(det_hi[:, :4], trk_boxes).overlaps()
         above = v > thr
         if (
             above.any()
@@ -322,7 +334,7 @@ class OCSort(Tracker):
             and np.bincount(c[above], minlength=t).max() == 1
         ):
             return np.stack([r[above], c[above]], axis=1).astype(np.int64)
-        value = v + self._direction_cost(pool, det_hi, r, c)
+        value = v + self._direction_cost(pool, det_hi, prev, r, c)
         cost = -value
         m, _, _ = sparse_assignment(r, c, cost, (n, t), fill=float(cost.max(initial=0.0)))
         return m[_pair_iou(det_hi[m[:, 0]], trk_boxes[m[:, 1]]) >= thr]
@@ -344,15 +356,14 @@ class OCSort(Tracker):
         return _max_assignment(value, thr)
 
     # -- track state ------------------------------------------------------------------------
-    def _observe(self, pool: TrackStore, rows: np.ndarray, dets: Detections, det_rows):
+    def _observe(self, pool: TrackStore, rows: np.ndarray, dets: Detections, det_rows, prev):
         """Update the tracks ``rows`` with the detections ``det_rows`` (official
-        ``KalmanBoxTracker.update``): direction, observations, ORU, then the Kalman update."""
-        obs = np.concatenate(
-            [dets.boxes[det_rows].astype(np.float64), dets.scores[det_rows, None]], axis=1
-        )  # (K, 5)
+        ``KalmanBoxTracker.update``): direction, observations, ORU, then the Kalman update.
+        ``prev`` (K, 5): the tracks' :meth:`_previous_obs` of this frame."""
+        obs = np.empty((len(rows), 5))  # (K, 5) x1, y1, x2, y2, score
+        obs[:, :4], obs[:, 4] = dets.boxes[det_rows], dets.scores[det_rows]
         # OCM: the direction from the observation delta_t frames back (else the latest)
         had = pool["last_obs"][rows].sum(1) >= 0  # official test for "has an observation"
-        prev = self._previous_obs(pool)[rows]
         pcx, pcy = _centres(prev)
         ocx, ocy = _centres(obs)
         dy, dx = ocy - pcy, ocx - pcx
@@ -388,22 +399,26 @@ class OCSort(Tracker):
         gap on virtual observations on the line from the last measurement ``z1`` to the new one
         ``z2`` (centre, width and height linear); the last of them is ``z2`` itself (official
         ``unfreeze``). Returns the state and the last virtual measurement (R, 4)."""
+        x1, y1 = z1[:, 0, None], z1[:, 1, None]  # (R, 1)
+        w1, h1 = np.sqrt(z1[:, 2] * z1[:, 3])[:, None], np.sqrt(z1[:, 2] / z1[:, 3])[:, None]
+        x2, y2 = z2[:, 0, None], z2[:, 1, None]
+        w2, h2 = np.sqrt(z2[:, 2] * z2[:, 3])[:, None], np.sqrt(z2[:, 2] / z2[:, 3])[:, None]
+        g = gap[:, None]
+        dx, dy, dw, dh = (x2 - x1) / g, (y2 - y1) / g, (w2 - w1) / g, (h2 - h1) / g
+        steps = np.arange(1, int(gap.max()) + 1)  # (G,)
+        w, h = w1 + steps * dw, h1 + steps * dh  # (R, G)
+        virtual = np.stack([x1 + steps * dx, y1 + steps * dy, w * h, w / h], axis=2)  # (R, G, 4)
+        last = virtual[np.arange(len(gap)), gap - 1]  # (R, 4) the last one: the new detection
+        if (gap == gap[0]).all():  # one gap length (the usual case): no row selection
+            for i in range(int(gap[0])):
+                mean, cov = self.kf.update(mean, cov, virtual[:, i])
+                if i + 1 < gap[0]:
+                    mean, cov = self.kf.predict(mean, cov)
+            return mean, cov, last
         mean, cov = mean.copy(), cov.copy()
-        x1, y1 = z1[:, 0], z1[:, 1]
-        w1, h1 = np.sqrt(z1[:, 2] * z1[:, 3]), np.sqrt(z1[:, 2] / z1[:, 3])
-        x2, y2 = z2[:, 0], z2[:, 1]
-        w2, h2 = np.sqrt(z2[:, 2] * z2[:, 3]), np.sqrt(z2[:, 2] / z2[:, 3])
-        dx, dy = (x2 - x1) / gap, (y2 - y1) / gap
-        dw, dh = (w2 - w1) / gap, (h2 - h1) / gap
-        last = np.zeros_like(z1)
-        for i in range(int(gap.max())):
+        for i in range(len(steps)):
             on = np.flatnonzero(gap > i)
-            w, h = w1[on] + (i + 1) * dw[on], h1[on] + (i + 1) * dh[on]
-            v = np.stack(
-                [x1[on] + (i + 1) * dx[on], y1[on] + (i + 1) * dy[on], w * h, w / h], axis=1
-            )
-            mean[on], cov[on] = self.kf.update(mean[on], cov[on], v)
-            last[on] = v
+            mean[on], cov[on] = self.kf.update(mean[on], cov[on], virtual[on, i])
             more = on[gap[on] > i + 1]
             if len(more):
                 mean[more], cov[more] = self.kf.predict(mean[more], cov[more])

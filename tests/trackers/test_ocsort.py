@@ -171,7 +171,7 @@ def test_ocm_direction_term_prefers_the_consistent_direction():
     # the cost term: ahead of the track +inertia * score / 2, behind it -inertia * score / 2
     pool["age"] += 1
     dets = np.array([_box(300)[:5], _box(20)[:5]], np.float64)
-    term = t._direction_cost(pool, dets)
+    term = t._direction_cost(pool, dets, t._previous_obs(pool))
     np.testing.assert_allclose(term[:, 0], [0.2 * 0.9 / 2, -0.2 * 0.9 / 2], atol=1e-4)
 
 
