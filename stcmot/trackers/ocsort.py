@@ -47,6 +47,20 @@ def iou(dets: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     return iou_matrix(dets[:, :4], boxes[:, :4])
 
 
+def _dense_iou(dets: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """(N, M) :func:`iou`; a large matrix is filled from its overlapping pairs (an x sweep,
+    the same values), which is several times faster than computing every entry."""
+    pairs = PairwiseIoU(dets[:, :4], boxes[:, :4])
+    if pairs.matrix is not None:
+        return pairs.matrix
+    if pairs.pairs is None:  # too many overlapping pairs for the sweep
+        return iou(dets, boxes)
+    r, c, v = pairs.pairs
+    out = np.zeros(pairs.shape)
+    out[r, c] = v
+    return out
+
+
 def _pair_iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """(K,) IoU of the box pairs a[k], b[k] (K, >=4), with :func:`iou`'s arithmetic."""
     iw = np.minimum(a[:, 2], b[:, 2]) - np.maximum(a[:, 0], b[:, 0])
@@ -288,23 +302,48 @@ class OCSort(Tracker):
     ) -> np.ndarray:
         """The OCM term of the first stage, ``inertia * score * (pi/2 - angle) / pi``, of the
         detections ``rows`` and tracks ``cols`` (None: all): (N, T), or (K,) for pairs;
-        ``prev`` (T, 5) are the tracks' :meth:`_previous_obs`."""
+        ``prev`` (T, 5) are the tracks' :meth:`_previous_obs`.
+
+        A track without an observation (official ``valid_mask``) or without a direction yet
+        (velocity 0: ``arccos(0) = pi/2``) has a term of exactly 0: only the others are
+        computed, in place, with the official operations in the official order."""
         velocity = pool["velocity"]
+        live = (prev[:, 4] >= 0) & velocity.any(1)  # (T,) tracks with a non-zero term
         if rows is not None:  # the pairs only
-            det_hi, prev, velocity = det_hi[rows], prev[cols], velocity[cols]
-            dcx, dcy = _centres(det_hi)
-            pcx, pcy = _centres(prev)
-        else:  # (N, T)
+            out = np.zeros(len(rows))
+            on = np.flatnonzero(live[cols])
+            r, c = rows[on], cols[on]
+            dcx, dcy = _centres(det_hi[r])
+            out[on] = self._term(dcx, dcy, prev[c], velocity[c], det_hi[r, 4])
+            return out
+        out = np.zeros((len(det_hi), len(prev)))
+        on = np.flatnonzero(live)
+        if len(on) and len(det_hi):
             dcx, dcy = (c[:, None] for c in _centres(det_hi))
-            pcx, pcy = _centres(prev)
+            out[:, on] = self._term(dcx, dcy, prev[on], velocity[on], det_hi[:, 4, None])
+        return out
+
+    def _term(self, dcx, dcy, prev, velocity, score) -> np.ndarray:
+        """The direction term of detection centres (N, 1) or (K,) and tracks (T,) or (K,)."""
+        pcx, pcy = _centres(prev)
         dx, dy = dcx - pcx, dcy - pcy  # from the track's previous observation to the detection
-        norm = np.sqrt(dx**2 + dy**2) + 1e-6
-        dx, dy = dx / norm, dy / norm
-        cos = np.clip(velocity[:, 1] * dx + velocity[:, 0] * dy, -1.0, 1.0)
-        angle = (np.pi / 2.0 - np.abs(np.arccos(cos))) / np.pi
-        valid = (prev[:, 4] >= 0).astype(np.float64)  # a track without observations: no term
-        score = det_hi[:, 4] if rows is not None else det_hi[:, 4, None]
-        return (valid * angle) * self.inertia * score
+        norm = np.square(dx)
+        norm += np.square(dy)
+        np.sqrt(norm, out=norm)
+        norm += 1e-6
+        dx /= norm
+        dy /= norm
+        dx *= velocity[:, 1]  # cos = vx * dx + vy * dy (velocity holds dy, dx)
+        dy *= velocity[:, 0]
+        dx += dy
+        np.clip(dx, -1.0, 1.0, out=dx)
+        angle = np.arccos(dx, out=dx)
+        np.abs(angle, out=angle)
+        np.subtract(np.pi / 2.0, angle, out=angle)
+        angle /= np.pi
+        angle *= self.inertia
+        angle *= score
+        return angle
 
     def _associate(
         self, pool: TrackStore, det_hi: np.ndarray, trk_boxes: np.ndarray, prev: np.ndarray
@@ -320,7 +359,7 @@ class OCSort(Tracker):
         if not n or not t:
             return np.zeros((0, 2), np.int64)
         if n * t <= DENSE_PAIRS:
-            iou_dt = iou(det_hi, trk_boxes)  # (N, T)
+            iou_dt = _dense_iou(det_hi, trk_boxes)  # (N, T)
             above = iou_dt > thr
             if above.any() and above.sum(1).max() == 1 and above.sum(0).max() == 1:
                 return np.argwhere(above)
@@ -350,7 +389,7 @@ class OCSort(Tracker):
                 return np.zeros((0, 2), np.int64)
             m, _, _ = sparse_assignment(r, c, -v, (n, t), fill=0.0)
             return m[_pair_iou(dets[m[:, 0]], boxes[m[:, 1]]) >= thr]
-        value = asso(dets, boxes)  # (N, T)
+        value = _dense_iou(dets, boxes) if asso is iou else asso(dets, boxes)  # (N, T)
         if value.max() <= thr:
             return np.zeros((0, 2), np.int64)
         return _max_assignment(value, thr)
