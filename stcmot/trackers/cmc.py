@@ -13,7 +13,7 @@ import numpy as np
 
 from stcmot.errors import StcmotError
 
-__all__ = ["CameraMotion", "warp_states", "make_cmc", "CMC_METHODS"]
+__all__ = ["CameraMotion", "warp_states", "warp_xywh_states", "make_cmc", "CMC_METHODS"]
 
 CMC_METHODS = ("none", "sparse", "ecc")
 
@@ -47,6 +47,33 @@ def warp_states(
         m[2, 2] = m[6, 6] = scale**2
     else:
         raise ValueError(f"unknown state layout {layout!r}")
+    new_mean = mean @ m.T
+    new_mean[:, :2] += t
+    return new_mean, m @ cov @ m.T
+
+
+def warp_xywh_states(
+    mean: np.ndarray, cov: np.ndarray, affine: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`warp_states` for the ``cx, cy, w, h, vx, vy, vw, vh`` states of BoT-SORT.
+
+    The centre gets the full affine and its velocity the linear part; the width, height and
+    their velocities scale by ``sqrt(|det A[:, :2]|)``, as the box sizes of the other layouts
+    (the BoT-SORT paper and code apply the linear part to the ``(w, h)`` pair as if it were a
+    vector, which turns a box's width into height under a rotation). Covariances ``M P M'``.
+
+    Args:
+        mean: (T, 8) states.
+        cov: (T, 8, 8).
+        affine: (2, 3) previous-frame pixels to current-frame pixels.
+    """
+    a = np.asarray(affine, dtype=np.float64)
+    lin, t = a[:, :2], a[:, 2]
+    scale = float(np.sqrt(abs(np.linalg.det(lin))))
+    m = np.eye(8)
+    m[0:2, 0:2] = lin
+    m[4:6, 4:6] = lin
+    m[[2, 3, 6, 7], [2, 3, 6, 7]] = scale
     new_mean = mean @ m.T
     new_mean[:, :2] += t
     return new_mean, m @ cov @ m.T

@@ -1,4 +1,5 @@
-"""Constant-velocity Kalman filters of ByteTrack/DeepSORT (x, y, a, h) and SORT (x, y, s, r).
+"""Constant-velocity Kalman filters of ByteTrack/DeepSORT (x, y, a, h), BoT-SORT (x, y, w, h) and
+SORT (x, y, s, r).
 
 Both filters are batched: every method takes the states of T tracks at once, ``mean`` (T, n)
 and ``cov`` (T, n, n), and returns new arrays (no per-track Python loop). The equations are
@@ -14,10 +15,13 @@ import numpy as np
 __all__ = [
     "XYAHKalmanFilter",
     "XYSRKalmanFilter",
+    "XYWHKalmanFilter",
     "xyxy_to_xyah",
     "xyah_to_xyxy",
     "xyxy_to_xysr",
     "xysr_to_xyxy",
+    "xyxy_to_xywh",
+    "xywh_to_xyxy",
 ]
 
 
@@ -235,4 +239,110 @@ class XYSRKalmanFilter:
         new_mean = mean + np.einsum("tij,tj->ti", gain, z - mean[:, :4])
         i_kh = np.eye(7) - gain @ self.H  # (T, 7, 7)
         new_cov = i_kh @ cov @ i_kh.transpose(0, 2, 1) + gain @ self.R @ gain.transpose(0, 2, 1)
+        return new_mean, new_cov
+
+
+# -- BoT-SORT: state cx, cy, w, h ------------------------------------------------------------------
+def xyxy_to_xywh(boxes: np.ndarray) -> np.ndarray:
+    """(N, 4) ``x1, y1, x2, y2`` to (N, 4) ``cx, cy, w, h`` (BoT-SORT's measurement; the centre
+    as ``x1 + w / 2``, the official arithmetic)."""
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    wh = b[:, 2:] - b[:, :2]
+    return np.concatenate([b[:, :2] + wh / 2, wh], axis=1)
+
+
+def xywh_to_xyxy(state: np.ndarray) -> np.ndarray:
+    """(N, >=4) ``cx, cy, w, h, ...`` to (N, 4) ``x1, y1, x2, y2`` (official: top-left
+    ``c - wh / 2``, then ``br = tl + wh``)."""
+    s = np.asarray(state, dtype=np.float64)
+    tl = s[:, :2] - s[:, 2:4] / 2
+    return np.concatenate([tl, tl + s[:, 2:4]], axis=1)
+
+
+class XYWHKalmanFilter:
+    """The BoT-SORT filter: state ``cx, cy, w, h, vcx, vcy, vw, vh``.
+
+    Every noise std is proportional to the box size: the width for ``cx, w`` and their
+    velocities, the height for ``cy, h`` and theirs. Process std ``std_weight_position * size``
+    (positions) and ``std_weight_velocity * size`` (velocities), measurement std
+    ``std_weight_position * size``, initial std 2x and 10x those (official values 1/20 and
+    1/160). The sizes are those of the state before the step (predict) or of the predicted
+    state (update). Batched over tracks like :class:`XYAHKalmanFilter`; the arithmetic is the
+    official one operation for operation (a Cholesky solve of a diagonal S divides by
+    ``sqrt(s)`` twice, as LAPACK does; ``P - K (S K')``), so the states are bit-identical to
+    one official filter per track as long as no camera motion couples the coordinates.
+    """
+
+    ndim = 4
+
+    def __init__(
+        self, std_weight_position: float = 1.0 / 20, std_weight_velocity: float = 1.0 / 160
+    ) -> None:
+        self.std_weight_position = std_weight_position
+        self.std_weight_velocity = std_weight_velocity
+        self.F = np.eye(8)
+        self.F[:4, 4:] = np.eye(4)  # x += v * dt, dt = 1 frame
+        self.H = np.eye(4, 8)
+        wp, wv = std_weight_position, std_weight_velocity
+        self._init_factor = np.array([2 * wp] * 4 + [10 * wv] * 4)  # (8,) times w, h, w, h, ...
+        self._process_factor = np.array([wp] * 4 + [wv] * 4)
+        self._size_col = np.array([2, 3, 2, 3, 2, 3, 2, 3])  # the state entry each std scales by
+
+    def _variances(self, mean: np.ndarray, factor: np.ndarray) -> np.ndarray:
+        """(T, len(factor)) ``(factor * size)**2``, sizes from ``mean`` (T, >=4)."""
+        out = factor * mean[:, self._size_col[: len(factor)]]
+        return np.square(out, out=out)
+
+    def initiate(self, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 4) ``cx, cy, w, h`` to a new state: mean (N, 8), zero velocity; cov (N, 8, 8)."""
+        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
+        var = self._variances(z, self._init_factor)  # (N, 8)
+        cov = np.zeros((len(z), 8, 8))
+        cov.reshape(len(z), 64)[:, ::9] = var  # the diagonal
+        return np.concatenate([z, np.zeros_like(z)], axis=1), cov
+
+    def predict(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One step for T tracks: mean (T, 8), cov (T, 8, 8) -> predicted mean and cov."""
+        n = len(cov)
+        q = self._variances(mean, self._process_factor)  # (T, 8): Q is diagonal
+        fp = cov.copy()
+        fp[:, :4] += cov[:, 4:]  # F P: position rows += velocity rows
+        new_cov = (fp.reshape(n * 8, 8) @ self.F.T).reshape(n, 8, 8)  # (F P) F'
+        new_cov.reshape(n, 64)[:, ::9] += q
+        return mean @ self.F.T, new_cov
+
+    def project(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """To measurement space: (T, 4) and (T, 4, 4) innovation covariance ``H P H' + R``."""
+        r = self._variances(mean, self._process_factor[:4])  # (T, 4)
+        return mean[:, :4].copy(), cov[:, :4, :4] + _diag(r)
+
+    def update(
+        self, mean: np.ndarray, cov: np.ndarray, measurement: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Correct T tracks with T measurements (T, 4) ``cx, cy, w, h``.
+
+        Unless a state was warped (camera motion couples x and y), P is four 2 x 2 blocks
+        and S is diagonal: the gain ``K = P H' S^-1`` is then ``P H' (1 / sqrt(s)) (1 /
+        sqrt(s))`` (the official Cholesky solve's operations) and ``P - K (S K')`` is written
+        out per block, element-wise over tracks. Otherwise the general update is solved.
+        """
+        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
+        n = len(mean)
+        flat = cov.reshape(n, 64)  # row-major: entry (i, j) is column 8 i + j
+        innovation = z - mean[:, :4]
+        r = self._variances(mean, self._process_factor[:4])  # (T, 4): R is diagonal
+        if not flat[:, _COUPLED].any():
+            block = flat[:, _BLOCKS].reshape(n, 4, 4)  # P[j, j], P[j, j+4], P[j+4, j], P[j+4, j+4]
+            s = block[:, 0] + r  # (T, 4) diagonal of S
+            inv_root = 1.0 / np.sqrt(s)  # the Cholesky factor's inverse diagonal
+            gain = block[:, ::2] * inv_root[:, None] * inv_root[:, None]  # (T, 2, 4) K[j], K[j+4]
+            skt = gain * s[:, None]  # S K' at the same entries
+            ksk = (gain[:, :, None] * skt[:, None, :]).reshape(n, 4, 4)  # K (S K') per block
+            new_cov = cov.copy()
+            new_cov.reshape(n, 64)[:, _BLOCKS] = (block - ksk).reshape(n, 16)
+            return mean + (gain * innovation[:, None]).reshape(n, 8), new_cov
+        s = cov[:, :4, :4] + _diag(r)  # (T, 4, 4)
+        gain = np.linalg.solve(s, cov[:, :, :4].transpose(0, 2, 1)).transpose(0, 2, 1)  # (T, 8, 4)
+        new_mean = mean + np.einsum("tij,tj->ti", gain, innovation)
+        new_cov = cov - gain @ s @ gain.transpose(0, 2, 1)
         return new_mean, new_cov
