@@ -327,3 +327,116 @@ def test_camera_motion_keeps_ids_on_a_shaking_camera():
     assert created["sparse"] == 5
     # IoU-only: the objects are lost at each jump and new tracks keep starting (id switches)
     assert created["none"] > 15
+
+
+# ---- integration: detection files, recipes, fit's validation tracking, checkpoints -------------
+@pytest.fixture(scope="module")
+def synth_dets(tmp_path_factory):
+    """Two synthetic sequences and GT-derived detection files (10 % dropped, jittered)."""
+    from stcmot import load_sequences
+    from stcmot.synth import SynthConfig, synthesize
+
+    root = tmp_path_factory.mktemp("botsort")
+    synthesize(root / "data", SynthConfig(sequences=2, frames=12, size=(320, 192), seed=4))
+    (root / "dets").mkdir()
+    rng = np.random.default_rng(0)
+    for s in load_sequences(root / "data"):
+        a = s.annotations
+        keep = rng.random(len(a)) > 0.1
+        n = int(keep.sum())
+        boxes = a.boxes[keep] + rng.normal(0, 0.5, (n, 4))
+        rows = np.column_stack(
+            [a.frame[keep], -np.ones(n), boxes, rng.uniform(0.6, 1.0, n), a.category[keep]]
+        )
+        np.savetxt(root / "dets" / f"{s.name}.txt", rows, fmt="%.3f", delimiter=",")
+    return root
+
+
+def test_track_detection_files_with_overrides_then_eval(synth_dets, tmp_path, capsys):
+    import json
+
+    from stcmot.cli import main
+
+    out = tmp_path / "res"
+    args = ["track", "--detections", str(synth_dets / "dets"), "--out", str(out), "--no-progress"]
+    assert (
+        main([*args, "--tracker", "botsort", "tracker.match_thresh=0.7", "tracker.per_class=true"])
+        == 0
+    )
+    assert sorted(p.name for p in out.iterdir()) == ["synth_0000.txt", "synth_0001.txt"]
+    report = tmp_path / "m.json"
+    capsys.readouterr()
+    assert (
+        main(
+            ["eval", "--gt", str(synth_dets / "data"), "--results", str(out), "--json", str(report)]
+        )
+        == 0
+    )
+    m = json.loads(report.read_text())["overall"]
+    assert 30 < m["MOTA"] <= 100 and m["TP"] > 0
+    # a misspelt option is refused with did-you-mean; with_reid=true needs embeddings
+    assert main([*args, "--tracker", "botsort", "tracker.match_tresh=0.7"]) == 2
+    assert "match_thresh" in capsys.readouterr().err
+    assert main([*args, "--tracker", "botsort", "tracker.with_reid=true"]) == 2
+    assert "embeddings" in capsys.readouterr().err
+
+
+def test_recipe_tracker_section():
+    from stcmot import load_recipe
+
+    cfg = load_recipe("visdrone", ["tracker={name: botsort, proximity_thresh: 0.4, cmc: sparse}"])
+    t = TRACKERS.build(cfg.tracker)
+    assert type(t).__name__ == "BoTSORT" and t.proximity_thresh == 0.4 and t.cmc is not None
+
+
+def test_fit_validation_tracking_and_checkpoint_tracking(tmp_path, capsys):
+    """The recipe's ``tracker:`` section runs in fit's validation tracking; the checkpoint's
+    detections then carry embeddings (used for appearance) and the frames feed the CMC."""
+    import csv
+
+    from stcmot import track
+    from stcmot.cli import main
+    from stcmot.models import load_model
+
+    spec = (
+        "tracker={name: botsort, track_high_thresh: 0.03, new_track_thresh: 0.03, "
+        "track_low_thresh: 0.01, cmc: sparse}"
+    )
+    fit = [
+        "fit",
+        "--recipe",
+        "synthetic",
+        f"data.train={tmp_path}/data/train",
+        f"data.val={tmp_path}/data/val",
+        "data.synth={sequences: 1, frames: 6, size: [320, 192], seed: 2}",
+        "data.input_size=[64,96]",
+        "data.batch_size=2",
+        "model.backbone={name: tiny}",
+        "model.head_conv=16",
+        "model.decode.score_threshold=0.02",
+        "trainer.max_epochs=1",
+        "trainer.limit_train_batches=1",
+        "trainer.limit_val_batches=1",
+        "trainer.log_every_n_steps=1",
+        "trainer.check_val_every_n_epoch=1",
+        "callbacks.progress_bar=none",
+        f"run.root={tmp_path}/runs",
+        spec,
+    ]
+    assert main(fit) == 0
+    run = tmp_path / "runs" / "fit" / "synthetic"
+    rows = list(csv.DictReader(open(run / "logs" / "version_0" / "metrics.csv")))
+    assert [r for r in rows if r.get("val/MOTA")]  # validation tracking ran, with botsort
+    ckpt = run / "checkpoints" / "last.ckpt"
+    out = tmp_path / "tracked"
+    val = tmp_path / "data" / "val"
+    args = ["track", "--ckpt", str(ckpt), "--source", str(val), "--out", str(out)]
+    assert main([*args, "--no-progress", "tracker.appearance_thresh=0.3"]) == 0
+    assert (out / "synth_0000.txt").stat().st_size > 0
+    net = load_model(ckpt)
+    net.configure_decode({"score_threshold": 0.02})
+    tracker = TRACKERS.build(dict(net.recipe["tracker"]))
+    (src,) = track.model_sources(val)
+    track.track_source(src, tracker, net, progress=False)
+    assert tracker.cmc is not None and tracker.num_tracks > 0
+    assert tracker._pools[0]["has_feat"].all()  # every track holds the network's embedding
