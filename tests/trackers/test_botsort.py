@@ -1,10 +1,13 @@
 """BoT-SORT: the official outputs row for row, the x, y, w, h Kalman filter against one official
 filter per track, and the appearance and camera-motion paths where they must matter.
 
-The golden tracks are the official NirAharon/BoT-SORT ``BoTSORT.update`` outputs on seeded noisy
-detections of four UAVDT training sequences (``$STCMOT_TRACKERS_GOLDEN``, default
-``../shared/data/trackers-golden``; its README has the code revision, the exact call and the
-output conventions); the tests skip when the folder is absent.
+The golden tracks (``$STCMOT_TRACKERS_GOLDEN``, default ``../shared/data/trackers-golden``; the
+tests skip when it is absent) are what NirAharon/BoT-SORT@2519854 ``tracker/bot_sort.py`` returns,
+unchanged, for seeded noisy detections of four UAVDT training sequences: ``BoTSORT(args,
+frame_rate=30)`` with the ``tools/track.py`` defaults, ``with_reid=False``, ``cmc_method="none"``,
+``mot20=False``, one ``update`` per frame (an empty (0, 5) array for a frame without boxes) with
+float64 ``x1, y1, x2, y2, score`` rows in file order; every returned track written as ``frame,
+id, x, y, w, h, score`` with 4 decimals.
 """
 
 from __future__ import annotations
