@@ -63,7 +63,7 @@ class Entry:
     """One tracker configuration: how to build it, feed it and read what it reports."""
 
     label: str
-    family: str  # "bytetrack", "sort" or "other": the goal compares ByteTracks
+    family: str  # "bytetrack", "sort", "botsort" or "other": a goal compares one family
     ours: bool
     version: str
     make: Callable[[], object]
@@ -196,6 +196,10 @@ PEERS: dict[str, tuple[Callable[[], Entry], str]] = {
         lambda: _roboflow("trackers SORT", "sort", "SORTTracker"),
         'pip install trackers "supervision<0.31"',
     ),
+    "trackers BoT-SORT": (
+        lambda: _roboflow("trackers BoT-SORT", "botsort", "BoTSORTTracker"),
+        'pip install trackers "supervision<0.31"',
+    ),
     "sv.ByteTrack": (_supervision, 'pip install "supervision<0.31"'),
     "norfair (IoU)": (_norfair, "pip install --no-deps norfair"),
 }
@@ -214,6 +218,9 @@ def entries(only: set[str] | None) -> tuple[list[Entry], list[str]]:
             low_match_lost=True,
         ),
         _ours("sort", "sort", "sort"),
+        _ours("botsort", "botsort", "botsort"),
+        # reports confirmed tracks only, as the peer BoT-SORT (minimum_consecutive_frames=2)
+        _ours("botsort confirmed", "botsort", "botsort", output_unconfirmed=False),
     ]
     missing = []
     for label, (factory, install) in PEERS.items():
@@ -291,6 +298,28 @@ def scaling_stream(n_boxes: int, n_frames: int, seed: int = 0) -> list[np.ndarra
     boxes = np.concatenate([p, p + wh], axis=2).reshape(-1, 4)
     classes = np.tile(np.arange(n_boxes) % 3, n_frames).astype(np.float64)
     return add_noise(frames, ids, boxes, classes, n_frames, seed, image_size=(side, side))
+
+
+def botsort_goal(results: dict) -> None:
+    """The BoT-SORT goal: >= 3x the update throughput of the fastest peer BoT-SORT, MOTA and
+    IDF1 at least equal (peers at their defaults, which are the official parameters)."""
+    peers = [r for r in results.values() if r[0].family == "botsort" and not r[0].ours]
+    for label in ("botsort", "botsort confirmed"):
+        ours = results.get(label)
+        if ours is None:
+            continue
+        if not peers:
+            print("\ngoal: no peer BoT-SORT installed, nothing to compare (see the # lines)")
+            return
+        best = min(peers, key=lambda r: r[1])
+        speed = best[1] / ours[1]
+        accurate = ours[2].mota >= best[2].mota and ours[2].idf1 >= best[2].idf1
+        print(
+            f"\ngoal: {label} >= 3x the update throughput of the fastest peer BoT-SORT "
+            f"({best[0].label}) with MOTA and IDF1 at least equal: {speed:.2f}x, MOTA "
+            f"{ours[2].mota:.1f} vs {best[2].mota:.1f}, IDF1 {ours[2].idf1:.1f} vs "
+            f"{best[2].idf1:.1f}: {verdict(speed >= 3 and accurate)}"
+        )
 
 
 def main(argv=None) -> int:
@@ -382,6 +411,8 @@ def main(argv=None) -> int:
                 f"{ours[2].mota:.1f} vs {best[2].mota:.1f}, IDF1 {ours[2].idf1:.1f} vs "
                 f"{best[2].idf1:.1f}: {verdict(speed >= 3 and accurate)}"
             )
+
+        botsort_goal(results)
 
     sizes = [int(s) for s in args.scaling.split(",") if s.strip()]
     if sizes:
