@@ -443,3 +443,38 @@ def test_fit_validation_tracking_and_checkpoint_tracking(tmp_path, capsys):
     track.track_source(src, tracker, net, progress=False)
     assert tracker.cmc is not None and tracker.num_tracks > 0
     assert tracker._pools[0]["has_feat"].all()  # every track holds the network's embedding
+
+
+def _run_stream(frames, emb_seed=None, **params):
+    rng = np.random.default_rng(emb_seed)
+    t = build("botsort", **params)
+    out = []
+    for d in frames:
+        if emb_seed is not None:  # random look-alikes: the appearance gate opens for some pairs
+            d = Detections.from_array(d, rng.normal(size=(len(d), 2)).astype(np.float32))
+        out.append(t.update(d).as_array())
+    return out
+
+
+@pytest.mark.parametrize("emb_seed", [None, 3])
+def test_either_frame_path_gives_the_same_tracks(emb_seed, monkeypatch):
+    """Large frames compute costs from the overlapping pairs or in row blocks, small ones from
+    one dense matrix: the same tracks, with and without appearance."""
+    from _noisy_dets import synthetic_detections
+
+    from stcmot.trackers import matching
+
+    # every object with a look-alike 6 px beside it: near competitors, where appearance decides
+    frames = [
+        np.concatenate([d, d + [6, 0, 6, 0, 0, 0]]) for d in synthetic_detections(120, 15, 11)
+    ]
+    monkeypatch.setattr(matching, "DENSE_PAIRS", 1 << 30)
+    dense = _run_stream(frames, emb_seed)
+    monkeypatch.setattr(matching, "DENSE_PAIRS", 0)
+    sparse = _run_stream(frames, emb_seed)
+    assert sum(map(len, dense)) > 300
+    for a, b in zip(dense, sparse, strict=True):
+        np.testing.assert_array_equal(a, b)
+    if emb_seed is not None:  # the embeddings changed some association
+        motion = _run_stream(frames)
+        assert any(a.shape != m.shape or (a != m).any() for a, m in zip(dense, motion, strict=True))
