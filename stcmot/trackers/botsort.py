@@ -30,8 +30,7 @@ EXPIRED = 3
 
 @TRACKERS.register("botsort")
 class BoTSORT(Tracker):
-    """BoT-SORT: ByteTrack's two score bands, an ``x, y, w, h`` Kalman state, camera motion
-    compensation and appearance gated by proximity.
+    """BoT-SORT: ByteTrack's score bands, an x, y, w, h Kalman state, CMC, gated appearance.
 
     Stage 1 matches the high-score detections to the tracked and lost tracks on ``1 - IoU *
     score``; with appearance, a pair that overlaps (``1 - IoU <= proximity_thresh``) and looks
