@@ -69,7 +69,7 @@ class Entry:
     """One tracker configuration: how to build it, feed it and read what it reports."""
 
     label: str
-    family: str  # "bytetrack", "sort", "ocsort" or "other": the goals compare within a family
+    family: str  # "bytetrack", "sort", "ocsort", "botsort" or "other": a goal compares one family
     ours: bool
     version: str
     make: Callable[[], object]
@@ -235,6 +235,10 @@ PEERS: dict[str, tuple[Callable[[], Entry], str]] = {
         lambda: _roboflow("trackers OC-SORT", "ocsort", "OCSORTTracker"),
         'pip install trackers "supervision<0.31"',
     ),
+    "trackers BoT-SORT": (
+        lambda: _roboflow("trackers BoT-SORT", "botsort", "BoTSORTTracker"),
+        'pip install trackers "supervision<0.31"',
+    ),
     "sv.ByteTrack": (_supervision, 'pip install "supervision<0.31"'),
     "norfair (IoU)": (_norfair, "pip install --no-deps norfair"),
 }
@@ -244,6 +248,7 @@ ROBOFLOW = {  # the Roboflow peers: label -> (family, class in `trackers`)
     "trackers ByteTrack": ("bytetrack", "ByteTrackTracker"),
     "trackers SORT": ("sort", "SORTTracker"),
     "trackers OC-SORT": ("ocsort", "OCSORTTracker"),
+    "trackers BoT-SORT": ("botsort", "BoTSORTTracker"),
 }
 
 
@@ -263,6 +268,9 @@ def entries(only: set[str] | None, peer_python: str | None = None) -> tuple[list
         _ours("sort", "sort", "sort"),
         _ours("ocsort", "ocsort", "ocsort"),  # official defaults (det_thresh 0.6)
         _ours("ocsort use_byte", "ocsort", "ocsort", use_byte=True),
+        _ours("botsort", "botsort", "botsort"),
+        # reports confirmed tracks only, as the peer BoT-SORT (minimum_consecutive_frames=2)
+        _ours("botsort confirmed", "botsort", "botsort", output_unconfirmed=False),
     ]
     missing = []
     for label, (factory, install) in PEERS.items():
@@ -286,6 +294,7 @@ def entries(only: set[str] | None, peer_python: str | None = None) -> tuple[list
 GOALS = {
     "bytetrack": ("bytetrack iou", "bytetrack iou low_match_lost"),
     "ocsort": ("ocsort", "ocsort use_byte"),
+    "botsort": ("botsort", "botsort confirmed"),
 }
 
 
