@@ -45,3 +45,44 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically."""
     with atomic_write(path, "wb") as fh:
         fh.write(data)
+
+
+def check_output_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
+    """Make sure ``path`` is, or can be made, a folder stcmot can write, before any work:
+    the folder (or, when it is missing, its nearest existing parent) is probed with a
+    temporary file; nothing is left behind.
+
+    Raises:
+        StcmotError: a file is in the way, or the folder cannot be written (read-only file
+            system, permission denied, disk full), naming the path and the cause.
+    """
+    from stcmot.errors import StcmotError
+
+    path = Path(path)
+    probe = path
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    if not probe.is_dir():
+        raise StcmotError(f"{what}: a file is in the way (expected a folder)", file=probe)
+    try:
+        with tempfile.NamedTemporaryFile(dir=probe, prefix=".stcmot-probe-"):
+            pass
+    except OSError as exc:
+        raise StcmotError(f"{what}: cannot write here: {exc.strerror or exc}", file=probe) from None
+    return path
+
+
+def check_output_file(path: str | os.PathLike, what: str = "output file") -> Path:
+    """Make sure ``path`` can be written (its folder writable, not a folder itself), before
+    any work; nothing is created at ``path``.
+
+    Raises:
+        StcmotError: naming the path and the cause.
+    """
+    from stcmot.errors import StcmotError
+
+    path = Path(path)
+    if path.is_dir():
+        raise StcmotError(f"{what}: a folder is in the way (expected a file)", file=path)
+    check_output_dir(path.parent if str(path.parent) else Path("."), what=what)
+    return path

@@ -43,13 +43,23 @@ class Registry:
         contract: one line saying what a builder must accept and return (shown by ``list``).
         builtins: modules holding the built-in plugins, imported on the first lookup (so that
             ``import stcmot`` stays light and a registry is complete whenever it is used).
+        cheap: its plugins are cheap to build (no weights, no network): a recipe check builds
+            them once, so that their constructors' own rules run with the recipe.
     """
 
-    def __init__(self, kind: str, contract: str = "", builtins: tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        kind: str,
+        contract: str = "",
+        builtins: tuple[str, ...] = (),
+        *,
+        cheap: bool = False,
+    ) -> None:
         if kind in _REGISTRIES:
             raise RegistryError(f"a registry for {kind!r} already exists")
         self.kind = kind
         self.contract = contract
+        self.cheap = cheap
         self._entries: dict[str, Callable[..., Any]] = {}
         self._builtins = tuple(builtins)
         self._entry_points_loaded = False

@@ -48,8 +48,8 @@ __all__ = [
 ]
 
 _CLI = "command line"
-# The plugin kinds a training run builds (the tracker is checked when tracking).
-TRAINING_PLUGINS = ("backbones", "necks", "heads", "samplers", "datasets")
+# The plugin kinds a training run builds (the tracker too: fit tracks the validation split).
+TRAINING_PLUGINS = ("backbones", "necks", "heads", "samplers", "datasets", "trackers")
 _UNIONS = (Union, types.UnionType)
 _KEY_RE = re.compile(r"^[A-Za-z_][\w-]*(\.[A-Za-z_0-9][\w-]*)*$")
 
@@ -637,7 +637,12 @@ def check_plugins(
             continue
         try:
             regs[kind].check(spec)
-        except RegistryError as exc:
+            if regs[kind].cheap:  # its constructor's own rules run with the recipe too
+                try:
+                    regs[kind].build(spec)
+                except (TypeError, ValueError) as exc:
+                    raise RegistryError(f"invalid value: {' '.join(str(exc).split())}") from None
+        except StcmotError as exc:
             file, line = (
                 loaded.where(f"{key}.name" if exc.field is None else f"{key}.{exc.field}")
                 if loaded

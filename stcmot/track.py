@@ -282,6 +282,24 @@ DETECTIONS_RECIPE = {
 COMPOSED_RECIPE = {"name": "composed", "data": {"train": "unused"}}
 
 
+def _check_out(out: Path, sources, *, resume: bool, overwrite: bool) -> None:
+    """Before any work: ``out`` is (or can be) a writable folder, and no result file there
+    would be replaced unless asked (``resume`` skips them, ``overwrite`` replaces them)."""
+    from stcmot._io import check_output_dir
+
+    check_output_dir(out, what="--out")
+    if resume or overwrite:
+        return
+    existing = [s.name for s in sources if (out / f"{s.name}.txt").exists()]
+    if existing:
+        shown = ", ".join(f"{n}.txt" for n in existing[:3]) + (" ..." if len(existing) > 3 else "")
+        raise StcmotError(
+            f"{len(existing)} result file(s) exist already ({shown}): pass --resume to keep "
+            "them and track the rest, --overwrite to replace them, or another --out",
+            file=out,
+        )
+
+
 def tracking_recipe(
     net=None,
     recipe: str | os.PathLike | dict | None = None,
@@ -355,6 +373,7 @@ def track(
     format: str = "visdrone",
     video: bool = False,
     resume: bool = False,
+    overwrite: bool = False,
     progress: bool = True,
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
@@ -377,6 +396,8 @@ def track(
         format: the result file format, ``visdrone`` or ``mot``.
         video: also write ``<seq>.mp4``, ``<seq>_strip.png`` and ``<seq>_embeddings.png``.
         resume: skip sequences whose result file exists in ``out``.
+        overwrite: replace result files that exist in ``out`` (without it, or ``resume``, an
+            existing one is an error before any work: results are never replaced silently).
         progress: show a progress bar per sequence.
 
     Returns:
@@ -401,6 +422,8 @@ def track(
 
         net = load_model(ckpt)
     cfg = tracking_recipe(net, recipe, overrides, tracker=tracker)
+    if out is not None:  # before any tracking: a place to write, and nothing replaced unasked
+        _check_out(Path(out), sources, resume=resume, overwrite=overwrite)
     from omegaconf import OmegaConf
 
     from stcmot.runs import start_run

@@ -99,12 +99,55 @@ def _passive_openmp() -> None:
         os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
+class _PipeSafe:
+    """stdout that a closed pipe (``stcmot eval ... | head -1``) cannot break: after the first
+    ``BrokenPipeError`` its writes go nowhere, so the verb finishes and writes its files; the
+    CLI then ends quietly, as ``git`` and ``ls`` do."""
+
+    def __init__(self, stream) -> None:
+        self._stream = stream
+        self.broken = False
+
+    def write(self, text: str) -> int:
+        if not self.broken:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._close()
+        return len(text)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._close()
+
+    def _close(self) -> None:
+        self.broken = True
+        try:  # the interpreter's last flush at exit goes to /dev/null, not to a closed pipe
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+
+    def __getattr__(self, name: str):
+        return getattr(self._stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit code (0 ok, 2 user error, 130 interrupted)."""
     _passive_openmp()
-    with warnings.catch_warnings():
-        warnings.showwarning = functools.partial(_show_warning, warnings.showwarning)
-        return _main(argv)
+    stdout = sys.stdout
+    safe = sys.stdout = _PipeSafe(stdout)
+    try:
+        with warnings.catch_warnings():
+            warnings.showwarning = functools.partial(_show_warning, warnings.showwarning)
+            return _main(argv)
+    finally:
+        sys.stdout = stdout
+        if safe.broken:
+            sys.stdout.flush = lambda: None  # type: ignore[method-assign]
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -128,6 +171,22 @@ def _main(argv: Sequence[str] | None) -> int:
         if debug:
             raise
         print(f"stcmot: error: {exc.one_line()}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # disk full, read-only file system, permission denied, ...
+        if debug or isinstance(exc, BrokenPipeError):
+            raise
+        where = exc.filename if exc.filename is not None else "(no path)"
+        cause = exc.strerror or type(exc).__name__
+        print(f"stcmot: error: {where}: {' '.join(str(cause).split())}", file=sys.stderr)
+        return 2
+    except UnicodeDecodeError as exc:  # a text file in a legacy encoding
+        if debug:
+            raise
+        print(
+            f"stcmot: error: a file is not UTF-8 text ({exc.reason} at byte {exc.start}); "
+            "save it as UTF-8",
+            file=sys.stderr,
+        )
         return 2
     except KeyboardInterrupt:
         print("stcmot: interrupted", file=sys.stderr)

@@ -24,8 +24,11 @@ def run_cli(args: argparse.Namespace) -> int:
     Raises:
         StcmotError: a malformed ``--input-size``, a bad checkpoint, an unexportable network.
     """
+    from stcmot._io import check_output_file
     from stcmot.export import export_onnx, verify_onnx
     from stcmot.models import load_model
+
+    check_output_file(args.out, what="--out")  # before the export, not after it
 
     size = None
     if args.input_size:

@@ -29,6 +29,11 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--resume", action="store_true", help="skip sequences whose results are complete"
     )
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace result files that exist in --out (default: refuse before any work)",
+    )
     parser.add_argument("--name", help="run name when --out is not given (default: the recipe's)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
@@ -49,6 +54,7 @@ def run_cli(args: argparse.Namespace) -> int:
         format=args.format,
         video=args.video,
         resume=args.resume,
+        overwrite=args.overwrite,
         progress=not args.no_progress,
     )
     print(f"results: {args.out or (folder or 'nothing tracked')}")

@@ -19,4 +19,5 @@ SAMPLERS = Registry(
     "samplers",
     contract="sampler(**kwargs) with .previous(frames, num_frames, rng) -> previous frame numbers",
     builtins=("stcmot.data.samplers",),
+    cheap=True,
 )

@@ -205,12 +205,24 @@ def read_det_file(path: str | os.PathLike) -> tuple[dict[int, np.ndarray], int]:
     )
 
 
+def _det_name(file: Path) -> str:
+    """The sequence name of a detection file (see :func:`detection_sources`)."""
+    if file.name != "det.txt":
+        return file.stem
+    if file.parent.name == "det":  # MOTChallenge <seq>/det/det.txt
+        return file.parent.parent.name
+    return file.parent.name
+
+
 def detection_sources(detections: str | os.PathLike) -> list[Source]:
     """Sequences from a ``det.txt`` file, a folder of ``<seq>.txt`` files, or a MOT layout.
 
-    A ``<seq>/det/det.txt`` is named after ``<seq>``, other files after their stem; a
-    ``seqinfo.ini`` two folders up (``<seq>/seqinfo.ini``) extends the frame count to its
-    ``seqLength`` (frames without detections are still stepped).
+    Names (the result file is ``<name>.txt``): a MOTChallenge ``<seq>/det/det.txt`` is
+    ``<seq>``; any other ``det.txt`` is named after its folder (``<flight>/<camera>/det.txt``
+    is ``<camera>``); every other file after its stem (``A.txt`` is ``A``). Two inputs with
+    one name are an error before any work. A ``seqinfo.ini`` two folders up
+    (``<seq>/seqinfo.ini``) extends the frame count to its ``seqLength`` (frames without
+    detections are still stepped).
 
     Raises:
         StcmotError: nothing found at the path, or no detection files in the folder.
@@ -220,12 +232,21 @@ def detection_sources(detections: str | os.PathLike) -> list[Source]:
     if not path.exists():
         raise StcmotError("detections not found", file=path)
     if path.is_file():
-        files = [(path.parent.parent.name if path.name == "det.txt" else path.stem, path)]
+        files = [(_det_name(path), path)]
     else:
-        files = [(p.stem, p) for p in sorted(path.glob("*.txt"))]
-        files += [(p.parent.parent.name, p) for p in sorted(path.glob("*/det/det.txt"))]
+        files = [(p.stem, p) for p in sorted(path.glob("*.txt")) if not p.name.startswith(".")]
+        files += [(_det_name(p), p) for p in sorted(path.glob("*/det/det.txt"))]
     if not files:
         raise StcmotError("no detection files (<seq>.txt or <seq>/det/det.txt)", file=path)
+    seen: dict[str, Path] = {}
+    for name, file in files:
+        if name in seen:
+            raise StcmotError(
+                f"two inputs would write the same result file {name}.txt: {seen[name]} and "
+                f"{file}; rename one (the names are the file stems, <seq> for <seq>/det/det.txt)",
+                file=path,
+            )
+        seen[name] = file
     out = []
     for name, file in files:
         dets, last = read_det_file(file)

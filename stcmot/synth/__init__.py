@@ -424,7 +424,10 @@ def ensure_synthesized(
 
 def run_cli(args: argparse.Namespace) -> int:
     """Run ``stcmot synth``; returns the exit code. Bad options raise :class:`StcmotError`."""
+    from stcmot._io import check_output_dir
+
     size = _parse_size(args.size)
+    check_output_dir(args.out, what="--out")
     try:
         config = SynthConfig(
             sequences=args.sequences,

@@ -25,6 +25,7 @@ TRACKERS = Registry(
     "trackers",
     contract="tracker(**params) with update(detections, frame=None) -> Tracks and reset()",
     builtins=_MODULES,
+    cheap=True,
 )
 
 __all__ = [

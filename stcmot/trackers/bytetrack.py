@@ -121,7 +121,7 @@ class ByteTrack(Tracker):
         **options: Any,
     ) -> None:
         if mode not in _DEFAULTS:
-            raise StcmotError(f"bytetrack mode must be 'reid' or 'iou', got {mode!r}")
+            raise StcmotError(f"bytetrack mode must be 'reid' or 'iou', got {mode!r}", field="mode")
         if output_box not in ("kalman", "detection"):
             raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
         given = {

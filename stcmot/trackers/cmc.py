@@ -237,6 +237,24 @@ def make_cmc(cmc) -> CameraMotion | None:
             raise StcmotError(f"cmc must be one of {', '.join(CMC_METHODS)}, got {cmc!r}")
         return CameraMotion(cmc)
     if isinstance(cmc, dict):
+        import inspect
+
+        from stcmot.errors import did_you_mean
+
+        accepted = [k for k in inspect.signature(CameraMotion).parameters]
+        for key in cmc:
+            if key not in accepted:
+                raise StcmotError(
+                    f"CameraMotion has no parameter {key!r}"
+                    f"{did_you_mean(str(key), accepted, cutoff=0.5)} "
+                    f"(parameters: {', '.join(accepted)})",
+                    field=f"cmc.{key}",
+                )
+        if cmc.get("method", "sparse") not in CMC_METHODS:
+            raise StcmotError(
+                f"cmc.method must be one of {', '.join(CMC_METHODS)}, got {cmc['method']!r}",
+                field="cmc.method",
+            )
         return CameraMotion(**cmc)
     if hasattr(cmc, "estimate") and hasattr(cmc, "reset"):
         return cmc

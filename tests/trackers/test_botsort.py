@@ -378,6 +378,7 @@ def test_track_detection_files_with_overrides_then_eval(synth_dets, tmp_path, ca
     m = json.loads(report.read_text())["overall"]
     assert 30 < m["MOTA"] <= 100 and m["TP"] > 0
     # a misspelt option is refused with did-you-mean; with_reid=true needs embeddings
+    args.append("--overwrite")  # the runs below write into the same folder again
     assert main([*args, "--tracker", "botsort", "tracker.match_tresh=0.7"]) == 2
     assert "match_thresh" in capsys.readouterr().err
     assert main([*args, "--tracker", "botsort", "tracker.with_reid=true"]) == 2

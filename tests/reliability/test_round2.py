@@ -1,0 +1,209 @@
+"""Reliability, second round: results are never replaced silently, output locations are
+checked before the work, operating-system errors and closed pipes are one line (or quiet), and
+parameter values are checked from the constructors' annotations."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ._helpers import cli, user_error
+
+ROWS = "".join(f"{f},-1,{10 + 3 * f},20,20,20,0.9,-1,-1,-1\n" for f in range(1, 6))
+
+
+def _det(path: Path, rows: str = ROWS) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(rows)
+    return path
+
+
+# -- 1. results are never replaced silently -------------------------------------------------------
+
+
+def test_two_inputs_with_one_sequence_name_are_refused_before_any_work(tmp_path, capsys):
+    dets = tmp_path / "dets"
+    _det(dets / "A.txt")
+    _det(dets / "A" / "det" / "det.txt")
+    code, _, err = cli(capsys, "track", "--detections", dets, "--out", tmp_path / "out")
+    user_error(code, err, "A.txt", str(dets / "A.txt"), str(dets / "A" / "det" / "det.txt"))
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_det_txt_outside_a_det_folder_is_named_after_its_folder(tmp_path, capsys):
+    """<flight>/<camera>/det.txt is <camera>: two cameras of one flight do not collide."""
+    out = tmp_path / "out"
+    for camera in ("cam1", "cam2"):
+        path = _det(tmp_path / "flight7" / camera / "det.txt")
+        code, _, err = cli(capsys, "track", "--detections", path, "--out", out, "--no-progress")
+        assert code == 0, err
+    assert sorted(p.name for p in out.glob("*.txt")) == ["cam1.txt", "cam2.txt"]
+
+
+def test_an_existing_result_file_is_not_replaced_without_being_asked(tmp_path, capsys):
+    out = tmp_path / "out"
+    first = _det(tmp_path / "f1" / "cam" / "det.txt")
+    assert cli(capsys, "track", "--detections", first, "--out", out, "--no-progress")[0] == 0
+    before = (out / "cam.txt").read_bytes()
+    other = "".join(f"{f},-1,{200 - 3 * f},80,30,30,0.9,-1,-1,-1\n" for f in range(1, 6))
+    second = _det(tmp_path / "f2" / "cam" / "det.txt", other)
+    code, _, err = cli(capsys, "track", "--detections", second, "--out", out, "--no-progress")
+    user_error(code, err, "exist already", "cam.txt", "--resume", "--overwrite")
+    assert (out / "cam.txt").read_bytes() == before  # kept
+    code, _, err = cli(
+        capsys, "track", "--detections", second, "--out", out, "--overwrite", "--no-progress"
+    )
+    assert code == 0 and (out / "cam.txt").read_bytes() != before  # replaced, as asked
+
+
+def _eval_inputs(tmp_path: Path) -> tuple[Path, Path]:
+    from stcmot.synth import SynthConfig, synthesize
+
+    gt = tmp_path / "gt"
+    synthesize(gt, SynthConfig(sequences=3, frames=3, size=(160, 96), seed=4))
+    results = tmp_path / "results"
+    results.mkdir()
+    for ann in sorted((gt / "annotations").glob("*.txt")):
+        (results / ann.name).write_text(ann.read_text())  # the GT as results: all matched
+    return gt, results
+
+
+def test_a_closed_stdout_ends_quietly_and_the_json_is_still_written(tmp_path):
+    gt, results = _eval_inputs(tmp_path)
+    report = tmp_path / "report.json"
+    env = {**os.environ, "HF_HUB_OFFLINE": "1", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "stcmot.cli",
+            "eval",
+            "--gt",
+            str(gt),
+            "--results",
+            str(results),
+            "--json",
+            str(report),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        env=env,
+    )
+    proc.stdout.close()  # `| head -0`: the reader is gone before the first line
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=300) == 0, err
+    assert "Traceback" not in err and "BrokenPipe" not in err, err
+    assert report.is_file() and '"overall"' in report.read_text()
+
+
+# -- 2. output locations are checked before the work; OS errors are one line ---------------------
+
+
+def test_output_locations_in_the_way_are_refused_before_the_work(tmp_path, capsys):
+    gt, results = _eval_inputs(tmp_path)
+    folder = tmp_path / "a_folder"
+    folder.mkdir()
+    code, out, err = cli(capsys, "eval", "--gt", gt, "--results", results, "--json", folder)
+    user_error(code, err, "--json", "a folder is in the way", str(folder))
+    assert out == ""  # nothing was evaluated
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    code, _, err = cli(
+        capsys, "track", "--detections", _det(tmp_path / "d" / "s.txt"), "--out", a_file / "sub"
+    )
+    user_error(code, err, "--out", "a file is in the way", str(a_file))
+    code, _, err = cli(capsys, "synth", "--out", a_file, "--sequences", "1", "--frames", "1")
+    user_error(code, err, "--out", "a file is in the way")
+
+
+def test_an_operating_system_error_is_one_line_naming_the_path(tmp_path, capsys):
+    """An OSError that escapes a verb (here: a recipe named by a path into a file) is one line
+    with the path and the cause, not a traceback."""
+    blocker = tmp_path / "blocker"
+    blocker.write_text("x")
+    code, _, err = cli(capsys, "list", "--import", str(blocker / "mine.py"), "heads")
+    line = user_error(code, err, "mine.py")
+    assert "Traceback" not in line
+
+
+def test_a_read_only_folder_is_refused_before_the_work(tmp_path, capsys):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    os.chmod(ro, 0o555)
+    try:
+        probe = ro / "probe"
+        try:
+            probe.write_text("x")
+            probe.unlink()
+            pytest.skip("this user can write a 0o555 folder (root): no read-only folder here")
+        except OSError:
+            pass
+        code, _, err = cli(
+            capsys, "track", "--detections", _det(tmp_path / "d" / "s.txt"), "--out", ro / "out"
+        )
+        user_error(code, err, "--out", "cannot write here", str(ro))
+    finally:
+        os.chmod(ro, 0o755)
+
+
+# -- 3. parameter values are checked from the constructors' annotations --------------------------
+
+
+@pytest.mark.parametrize(
+    ("override", "field", "expected"),
+    [
+        ("tracker.track_thresh=abc", "tracker.track_thresh", "expected float or null"),
+        ("tracker={name: sort, max_age: abc}", "tracker.max_age", "expected int"),
+        ("model.decode.top_k=abc", "model.decode.top_k", "expected int"),
+        ("trainer.max_steps=abc", "trainer.max_steps", "expected int"),
+        ("trainer.max_epochs=-3", "trainer.max_epochs", "an integer >= -1"),
+        (
+            "model.backbone={name: tiny, out_channels: abc}",
+            "model.backbone.out_channels",
+            "expected int",
+        ),
+        ("tracker.per_class=3", "tracker.per_class", "expected bool"),
+    ],
+)
+def test_a_value_of_the_wrong_type_or_range_is_refused_with_its_key(
+    tmp_path, capsys, override, field, expected
+):
+    code, _, err = cli(
+        capsys, "fit", "--recipe", "synthetic", override, f"run.root={tmp_path}/runs"
+    )
+    user_error(code, err, f"{field}:", expected, "command line")
+    assert not (tmp_path / "runs").exists()
+    code, _, err = cli(capsys, "print-recipe", "synthetic", override)
+    user_error(code, err, f"{field}:", expected)
+
+
+def test_random_overrides_of_plugin_and_trainer_keys_build_or_give_one_line(tmp_path, capsys):
+    """A small fuzz: wrong-typed values for every option of the recipe's tracker and backbone
+    and the common trainer counts either load or give one error line naming the key."""
+    import inspect
+
+    from stcmot.trackers import TRACKERS
+
+    keys = [f"tracker.{k}" for k in inspect.signature(TRACKERS.get("bytetrack")).parameters]
+    keys += ["trainer.max_epochs", "trainer.max_steps", "trainer.log_every_n_steps"]
+    from stcmot import StcmotError, load_recipe
+
+    built = 0
+    for key in keys:
+        for value in ("abc", "[1, 2]", "{a: 1}", "-7", "1e9"):
+            code, out, err = cli(capsys, "print-recipe", "synthetic", f"{key}={value}")
+            if code != 0:  # one line naming the parameter (and its section's file:line)
+                user_error(code, err, key.split(".")[0], key.split(".")[-1])
+                continue
+            # a recipe that validates builds its tracker (or says why in one line)
+            cfg = load_recipe("synthetic", [f"{key}={value}"])
+            try:
+                TRACKERS.build(cfg.tracker)
+                built += 1
+            except StcmotError as exc:
+                assert "\n" not in str(exc)
+    assert built > 0  # the fuzz reached the build for the values that fit
