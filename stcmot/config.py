@@ -127,6 +127,11 @@ def _read_yaml(path: Path) -> tuple[dict, dict[str, int]]:
         text = path.read_text(encoding="utf-8-sig")
     except OSError as exc:
         raise RecipeError(f"cannot read recipe: {exc.strerror or exc}", file=path) from None
+    except UnicodeDecodeError as exc:
+        raise RecipeError(
+            f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the recipe as UTF-8",
+            file=path,
+        ) from None
     try:
         node = yaml.compose(text, Loader=_loader())
         data = yaml.load(text, Loader=_loader())
@@ -146,9 +151,20 @@ def _read_yaml(path: Path) -> tuple[dict, dict[str, int]]:
 
     def walk(n, prefix: str) -> None:
         if isinstance(n, yaml.MappingNode):
+            seen: dict[str, int] = {}
             for k, v in n.value:
                 key = f"{prefix}{k.value}"
-                lines[key] = k.start_mark.line + 1
+                line = k.start_mark.line + 1
+                if k.value in seen:  # PyYAML keeps the last silently
+                    raise RecipeError(
+                        f"duplicate key {k.value!r} (also on line {seen[k.value]}): the last "
+                        "would silently win; keep one",
+                        file=path,
+                        line=line,
+                        field=key,
+                    )
+                seen[k.value] = line
+                lines[key] = line
                 walk(v, key + ".")
 
     walk(node, "")

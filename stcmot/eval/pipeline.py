@@ -344,6 +344,11 @@ def _load_gt(root: Path, protocol: str, gt_format, sequences, warn) -> list[Sequ
             warn(str(w.message), depth=1)
         else:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if not seqs:  # nothing to score is not a score
+        raise StcmotError(
+            f"no ground-truth sequences in this {fmt or 'data set'} root: nothing to score",
+            file=root,
+        )
     return seqs
 
 

@@ -207,3 +207,33 @@ def test_random_overrides_of_plugin_and_trainer_keys_build_or_give_one_line(tmp_
             except StcmotError as exc:
                 assert "\n" not in str(exc)
     assert built > 0  # the fuzz reached the build for the values that fit
+
+
+# -- 4. mistakes no longer accepted silently ------------------------------------------------------
+
+
+def test_a_duplicate_recipe_key_is_refused_naming_both_lines(tmp_path, capsys):
+    recipe = tmp_path / "mine.yaml"
+    recipe.write_text("base: synthetic\ndata:\n  batch_size: 2\n  batch_size: 4\n")
+    code, _, err = cli(capsys, "print-recipe", recipe)
+    user_error(code, err, f"{recipe}:4", "data.batch_size", "duplicate key", "also on line 3")
+    recipe.write_text("base: synthetic\noptim: {lr: 1.0e-3}\noptim: {lr: 2.0e-3}\n")
+    code, _, err = cli(capsys, "print-recipe", recipe)
+    user_error(code, err, f"{recipe}:3", "duplicate key 'optim'", "also on line 2")
+
+
+def test_a_recipe_in_a_legacy_encoding_is_one_line(tmp_path, capsys):
+    recipe = tmp_path / "latin1.yaml"
+    recipe.write_bytes("base: synthetic\nname: caf\xe9\n".encode("latin-1"))
+    code, _, err = cli(capsys, "print-recipe", recipe)
+    user_error(code, err, str(recipe), "not UTF-8")
+
+
+def test_eval_of_a_ground_truth_root_without_sequences_is_an_error(tmp_path, capsys):
+    gt = tmp_path / "gt"
+    (gt / "annotations").mkdir(parents=True)
+    (gt / "sequences").mkdir()
+    results = tmp_path / "results"
+    results.mkdir()
+    code, out, err = cli(capsys, "eval", "--gt", gt, "--results", results)
+    user_error(code, err, "nothing to score")
