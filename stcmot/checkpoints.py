@@ -354,6 +354,12 @@ def read_training_checkpoint(path: str | os.PathLike) -> dict:
         ) from None
     hp = ckpt.get("hyper_parameters") if isinstance(ckpt, dict) else None
     described = isinstance(hp, dict) and ("recipe" in hp or "network" in hp)
+    if described and not isinstance(hp.get("recipe", {}), dict):
+        raise StcmotError(
+            f"the checkpoint's stored recipe is a {type(hp['recipe']).__name__}, not a mapping "
+            "(a damaged or foreign file)",
+            file=path,
+        )
     if not described or "state_dict" not in ckpt:
         raise StcmotError(
             "not an stcmot training checkpoint (no recipe inside); for the authors' weights "

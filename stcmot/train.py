@@ -212,6 +212,9 @@ def fit(
     ckpt_path = None
     if resume:
         run_dir, ckpt_path = _resume_paths(resume)
+        from stcmot.checkpoints import read_training_checkpoint
+
+        read_training_checkpoint(ckpt_path)  # one loading path: a bad file is one clean line
         cfg = load_recipe(run_dir / "config.yaml", overrides, plugins=TRAINING_PLUGINS)
         if overrides:
             _check_resume_keeps_ema(run_dir / "config.yaml", cfg)

@@ -237,3 +237,23 @@ def test_eval_of_a_ground_truth_root_without_sequences_is_an_error(tmp_path, cap
     results.mkdir()
     code, out, err = cli(capsys, "eval", "--gt", gt, "--results", results)
     user_error(code, err, "nothing to score")
+
+
+# -- 5. one checkpoint loading path --------------------------------------------------------------
+
+
+def test_resume_from_a_truncated_or_foreign_checkpoint_is_one_line(tmp_path, capsys):
+    import torch
+
+    run = tmp_path / "runs" / "fit" / "r"
+    (run / "checkpoints").mkdir(parents=True)
+    (run / "config.yaml").write_text("base: synthetic\n")
+    last = run / "checkpoints" / "last.ckpt"
+    last.write_bytes(b"PK\x03\x04 truncated")
+    code, _, err = cli(capsys, "fit", "--resume", run)
+    user_error(code, err, str(last), "truncated, corrupt or not a torch file")
+    torch.save({"hyper_parameters": {"recipe": [1, 2]}, "state_dict": {}}, last)
+    code, _, err = cli(capsys, "fit", "--resume", run)
+    user_error(code, err, str(last), "not a mapping")
+    code, _, err = cli(capsys, "export", "--ckpt", last, "--out", tmp_path / "m.onnx")
+    user_error(code, err, str(last), "not a mapping")
