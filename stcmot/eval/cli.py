@@ -50,9 +50,9 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--missing",
         choices=("empty", "error"),
-        default="empty",
-        help="a GT sequence without a result file: score it as empty with a warning "
-        "(default) or stop, as the toolkits do",
+        default="error",
+        help="a GT sequence without a result file: stop, naming the file, as the official "
+        "toolkits and TrackEval do (default), or score it as empty with a warning",
     )
 
 

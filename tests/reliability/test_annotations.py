@@ -132,7 +132,9 @@ def test_unknown_uavdt_category(tmp_path, capsys):
     assert str(info.value) == f"{whole}:1: category: unknown category 7 (expected 1..3)"
     # the UAVDT MOT protocol scores _gt.txt against _gt_ignore.txt only: it never reads the
     # DET file, so a bad category there does not stop an evaluation
-    code, _, err = _eval(capsys, tmp_path / "gt", tmp_path, "--protocol", "uavdt")
+    code, _, err = _eval(
+        capsys, tmp_path / "gt", tmp_path, "--protocol", "uavdt", "--missing", "empty"
+    )
     assert code == 0, err
     assert (tmp_path / "m.json").is_file()
 
