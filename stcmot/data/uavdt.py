@@ -98,7 +98,11 @@ def read_uavdt(
     gt_dir, img_dir = root / _GT, root / _IMAGES
     if not gt_dir.is_dir():
         raise DataError("UAVDT root has no GT/ folder", file=gt_dir)
-    gt_names = {p.name[: -len("_gt.txt")] for p in gt_dir.glob("*_gt.txt") if p.is_file()}
+    gt_names = {
+        p.name[: -len("_gt.txt")]
+        for p in gt_dir.glob("*_gt.txt")
+        if p.is_file() and not p.name.startswith(".")  # macOS ._ files, dot-files
+    }
     img_names: set[str] = set()
     if require_images:
         if not img_dir.is_dir():

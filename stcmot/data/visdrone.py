@@ -88,7 +88,9 @@ def read_visdrone(
     ann_dir, img_dir = root / "annotations", root / "sequences"
     if not ann_dir.is_dir():
         raise DataError("VisDrone root has no annotations/ folder", file=ann_dir)
-    ann_names = {p.stem for p in ann_dir.glob("*.txt") if p.is_file()}
+    ann_names = {
+        p.stem for p in ann_dir.glob("*.txt") if p.is_file() and not p.name.startswith(".")
+    }
     img_names: set[str] = set()
     if require_images:
         if not img_dir.is_dir():

@@ -255,7 +255,11 @@ def evaluate(
 
     names = {s.name for s in seqs}
     if sequences is None:
-        given = results if in_memory else [p.stem for p in results_dir.glob("*.txt")]
+        given = (
+            results
+            if in_memory
+            else [p.stem for p in results_dir.glob("*.txt") if not p.name.startswith(".")]
+        )
         extra = sorted(name for name in given if name not in names)
         if extra:
             shown = ", ".join(extra[:5]) + (" ..." if len(extra) > 5 else "")

@@ -257,3 +257,27 @@ def test_resume_from_a_truncated_or_foreign_checkpoint_is_one_line(tmp_path, cap
     user_error(code, err, str(last), "not a mapping")
     code, _, err = cli(capsys, "export", "--ckpt", last, "--out", tmp_path / "m.onnx")
     user_error(code, err, str(last), "not a mapping")
+
+
+def test_hidden_files_are_not_sequences(tmp_path, capsys):
+    """macOS ._X.txt and other dot-files in annotation, result and detection folders are
+    ignored, as the frame reader already ignores them."""
+    from stcmot import load_sequences
+
+    gt, results = _eval_inputs(tmp_path)
+    (gt / "annotations" / "._synth_0000.txt").write_bytes(b"\x00\x05\x16\x07 mac metadata")
+    (results / "._synth_0000.txt").write_bytes(b"\x00\x05\x16\x07")
+    assert [s.name for s in load_sequences(gt, require_images=False)] == [
+        "synth_0000",
+        "synth_0001",
+        "synth_0002",
+    ]
+    code, _, err = cli(capsys, "eval", "--gt", gt, "--results", results)
+    assert code == 0 and not any("._" in line for line in err), err
+    dets = tmp_path / "dets"
+    _det(dets / "seq.txt")
+    (dets / "._seq.txt").write_bytes(b"\x00\x05")
+    code, _, err = cli(
+        capsys, "track", "--detections", dets, "--out", tmp_path / "o", "--no-progress"
+    )
+    assert code == 0 and sorted(p.name for p in (tmp_path / "o").glob("*.txt")) == ["seq.txt"]
