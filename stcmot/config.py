@@ -343,6 +343,8 @@ class KwargsOf:
         what: how the message names a key that is not a parameter.
         also: values a key accepts besides its annotated type (``{"precision": ("auto",)}``:
             a value the library resolves before the call).
+        ruled: keys whose values a rule of the schema checks instead of the annotation (with
+            the rule's own message).
     """
 
     target: str
@@ -350,6 +352,7 @@ class KwargsOf:
     construct: bool = False
     what: str = ""
     also: tuple[tuple[str, tuple], ...] = ()
+    ruled: tuple[str, ...] = ()
 
     def resolve(self):
         import importlib
@@ -597,7 +600,7 @@ class _Build:
             also = dict(marker.also)
             for k, v in value.items():
                 tp = types_.get(k)
-                if v in also.get(k, ()):
+                if k in marker.ruled or v in also.get(k, ()):
                     continue
                 if v is not None and tp is not None and not matches(v, tp):
                     self.fail(f"expected {type_name(tp)}, got {describe(v)}", f"{key}.{k}")

@@ -80,6 +80,8 @@ class ModelConfig:
             "stcmot.losses:STCMOTLoss",
             exclude=("num_ids", "dim"),
             what="not a loss setting",
+            # 'balanced' or one weight per class: a rule of the recipe (it needs the classes)
+            ruled=("hm_class_weights",),
         ),
     ] = field(default_factory=dict)
     decode: DecodeConfig = field(default_factory=DecodeConfig)
