@@ -166,6 +166,11 @@ def model_sources(source: str | os.PathLike) -> list[Source]:
     ]
 
 
+# detections more than this many frames after the previous detected frame are a mistake
+# (about 3 hours of 30 fps video with no detection at all)
+MAX_FRAME_GAP = 300_000
+
+
 def read_det_file(path: str | os.PathLike) -> tuple[dict[int, np.ndarray], int]:
     """MOTChallenge ``det.txt`` (``frame,-1,x,y,w,h,score[,class...]``) to per-frame (n, 6) rows.
 
@@ -199,6 +204,22 @@ def read_det_file(path: str | os.PathLike) -> tuple[dict[int, np.ndarray], int]:
     order = np.argsort(frames, kind="stable")
     frames, rows = frames[order], rows[order]
     uniq, starts = np.unique(frames, return_index=True)
+    # a frame number far beyond the rest (a typo, a corrupt row) would step every empty frame
+    # up to it: refused, with the row, before any work
+    if len(uniq) > 1:
+        gaps = np.diff(uniq)
+        worst = int(np.argmax(gaps))
+        if gaps[worst] > MAX_FRAME_GAP:
+            jump = uniq[worst + 1]
+            row = int(np.nonzero(v[:, 0].astype(np.int64) == jump)[0][0])
+            raise DataError(
+                f"frame {int(jump)} is {int(gaps[worst])} frames after the previous one "
+                f"({int(uniq[worst])}): tracking would step every empty frame between; fix the "
+                f"row (gaps of more than {MAX_FRAME_GAP} frames are refused)",
+                file=path,
+                line=int(table.lines[row]),
+                field="frame",
+            )
     ends = np.append(starts[1:], len(frames))
     return {int(f): rows[a:b] for f, a, b in zip(uniq, starts, ends, strict=True)}, int(
         frames.max()

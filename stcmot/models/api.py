@@ -50,6 +50,13 @@ def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool
     else:
         net = build_network(recipe["model"], recipe["data"]["input_size"])
     state = network_state(ckpt["state_dict"])
+    bad = [k for k, v in state.items() if v.is_floating_point() and not bool(v.isfinite().all())]
+    if bad:  # a diverged run: its detections would all be empty, silently
+        raise StcmotError(
+            f"the checkpoint holds non-finite weights (NaN or inf) in {len(bad)} tensor(s), "
+            f"e.g. {bad[0]}: the run diverged; use an earlier checkpoint of it",
+            file=checkpoint,
+        )
     # never raises: a shape mismatch is reported with the other mismatches, not as a traceback
     report = load_state_dict_report(net, state)
     if not report.ok:

@@ -281,3 +281,44 @@ def test_hidden_files_are_not_sequences(tmp_path, capsys):
         capsys, "track", "--detections", dets, "--out", tmp_path / "o", "--no-progress"
     )
     assert code == 0 and sorted(p.name for p in (tmp_path / "o").glob("*.txt")) == ["seq.txt"]
+
+
+def test_a_checkpoint_with_non_finite_weights_is_refused_at_load(tmp_path, capsys):
+    import torch
+
+    from stcmot.cli import main as run
+
+    code = run(
+        [
+            "fit",
+            "--recipe",
+            "synthetic",
+            f"data.train={tmp_path}/d",
+            "data.val=null",
+            "data.synth={sequences: 1, frames: 3, size: [160, 96], seed: 1}",
+            "data.input_size=[64,96]",
+            "model.backbone={name: tiny}",
+            "model.head_conv=16",
+            "trainer.max_steps=1",
+            "callbacks.progress_bar=none",
+            "logger=none",
+            f"run.root={tmp_path}/runs",
+        ]
+    )
+    assert code == 0
+    capsys.readouterr()
+    last = tmp_path / "runs" / "fit" / "synthetic" / "checkpoints" / "last.ckpt"
+    ckpt = torch.load(last, map_location="cpu", weights_only=False)
+    ckpt["state_dict"] = {
+        k: v * float("nan") if v.is_floating_point() else v for k, v in ckpt["state_dict"].items()
+    }
+    torch.save(ckpt, last)
+    code, _, err = cli(capsys, "export", "--ckpt", last, "--out", tmp_path / "m.onnx")
+    user_error(code, err, str(last), "non-finite weights", "diverged")
+
+
+def test_a_detection_far_beyond_the_rest_is_refused_with_its_row(tmp_path, capsys):
+    dets = _det(tmp_path / "d" / "s.txt", ROWS + "2000000000,-1,1,1,5,5,0.9,-1,-1,-1\n")
+    code, _, err = cli(capsys, "track", "--detections", dets, "--out", tmp_path / "o")
+    user_error(code, err, f"{dets}:6", "frame 2000000000", "fix the row")
+    assert not (tmp_path / "o").exists()
