@@ -57,6 +57,18 @@ def new_run_dir(root: str | os.PathLike, verb: str, name: str, *, exist_ok: bool
     raise StcmotError(f"no free run folder name under {parent} for {name!r}")  # pragma: no cover
 
 
+def latest_run_dir(root: str | os.PathLike, verb: str, name: str) -> Path | None:
+    """The newest existing ``<root>/<verb>/<name>[-N]`` folder (the highest N), or None."""
+    parent = Path(root) / verb
+    if not parent.is_dir():
+        return None
+    found = []
+    for p in parent.iterdir():
+        if p.is_dir() and (p.name == name or re.fullmatch(re.escape(name) + r"-(\d+)", p.name)):
+            found.append((1 if p.name == name else int(p.name.rsplit("-", 1)[1]), p))
+    return max(found)[1] if found else None
+
+
 def start_run(cfg, verb: str, name: str | None = None) -> Path:
     """Create the run folder of a recipe and write the resolved recipe into it as ``config.yaml``.
 

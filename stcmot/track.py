@@ -422,6 +422,18 @@ def track(
 
         net = load_model(ckpt)
     cfg = tracking_recipe(net, recipe, overrides, tracker=tracker)
+    if out is None and resume:  # resume the newest run of this name, not a new folder
+        from stcmot.runs import latest_run_dir
+
+        run_name = name or cfg.run.name or cfg.name
+        last = latest_run_dir(cfg.run.root, "track", run_name)
+        if last is None or not (last / "results").is_dir():
+            raise StcmotError(
+                f"--resume: no earlier track run named {run_name!r} under "
+                f"{Path(cfg.run.root) / 'track'}; pass --out with the results folder to resume"
+            )
+        out = last / "results"
+        print(f"stcmot: resuming {out}", file=sys.stderr)
     if out is not None:  # before any tracking: a place to write, and nothing replaced unasked
         _check_out(Path(out), sources, resume=resume, overwrite=overwrite)
     from omegaconf import OmegaConf

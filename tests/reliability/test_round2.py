@@ -322,3 +322,20 @@ def test_a_detection_far_beyond_the_rest_is_refused_with_its_row(tmp_path, capsy
     code, _, err = cli(capsys, "track", "--detections", dets, "--out", tmp_path / "o")
     user_error(code, err, f"{dets}:6", "frame 2000000000", "fix the row")
     assert not (tmp_path / "o").exists()
+
+
+def test_track_resume_without_out_resumes_the_newest_run_of_that_name(
+    tmp_path, capsys, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)
+    dets = tmp_path / "d"
+    _det(dets / "a.txt")
+    code, _, err = cli(capsys, "track", "--detections", dets, "--resume", "--no-progress")
+    user_error(code, err, "--resume", "no earlier track run", "--out")
+    assert cli(capsys, "track", "--detections", dets, "--no-progress")[0] == 0
+    _det(dets / "b.txt")
+    code, _, err = cli(capsys, "track", "--detections", dets, "--resume", "--no-progress")
+    assert code == 0, err
+    results = tmp_path / "runs" / "track" / "detections" / "results"
+    assert sorted(p.name for p in results.glob("*.txt")) == ["a.txt", "b.txt"]
+    assert not (tmp_path / "runs" / "track" / "detections-2").exists()  # no new folder
