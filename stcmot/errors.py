@@ -39,8 +39,18 @@ class StcmotError(Exception):
         if self.file is not None:
             where = self.file if self.line is None else f"{self.file}:{self.line}"
         parts = [p for p in (where, self.field) if p]
-        text = " ".join(self.message.split())  # always one line
-        return ": ".join([*parts, text])
+        line = ": ".join([*parts, self.message])
+        return " ".join(_shorten(t) for t in line.split())  # one line, no huge quoted token
+
+
+MAX_TOKEN = 120  # a quoted token longer than this is shortened in messages
+
+
+def _shorten(token: str) -> str:
+    """A very long token of a message (a quoted line of a broken file) cut in its middle."""
+    if len(token) <= MAX_TOKEN:
+        return token
+    return f"{token[:80]}...({len(token) - 100} characters)...{token[-20:]}"
 
 
 class RecipeError(StcmotError):

@@ -19,11 +19,22 @@ GOOD = "1,1,10,20,30,40,1,4,0,0\n"  # frame,id,left,top,width,height,score,categ
 
 
 def _eval(capsys, root: Path, tmp_path: Path, *extra: str):
-    """``stcmot eval`` on ``root`` with an empty results folder and ``--json``."""
+    """``stcmot eval`` on ``root`` with an empty results folder (scored as empty: ``--missing
+    empty``, since a missing result file is an error by default) and ``--json``."""
     results = tmp_path / "results"
     results.mkdir(exist_ok=True)
     code, out, err = cli(
-        capsys, "eval", "--gt", root, "--results", results, "--json", tmp_path / "m.json", *extra
+        capsys,
+        "eval",
+        "--gt",
+        root,
+        "--results",
+        results,
+        "--json",
+        tmp_path / "m.json",
+        "--missing",
+        "empty",
+        *extra,
     )
     return code, out, err
 

@@ -339,3 +339,11 @@ def test_track_resume_without_out_resumes_the_newest_run_of_that_name(
     results = tmp_path / "runs" / "track" / "detections" / "results"
     assert sorted(p.name for p in results.glob("*.txt")) == ["a.txt", "b.txt"]
     assert not (tmp_path / "runs" / "track" / "detections-2").exists()  # no new folder
+
+
+def test_an_error_message_shortens_a_huge_token(tmp_path, capsys):
+    recipe = tmp_path / "mine.yaml"
+    recipe.write_text("base: synthetic\nname: " + "x" * 16000 + "\n")
+    code, _, err = cli(capsys, "print-recipe", recipe, "data.batch_size=" + "9" * 16000 + "z")
+    line = user_error(code, err, "characters)")
+    assert len(line) < 1000
