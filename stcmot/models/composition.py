@@ -116,6 +116,7 @@ def describe_network(net) -> dict:
             "top_k": net.top_k,
             "score_threshold": net.score_threshold,
             "one_per_location": net.one_per_location,
+            "box_nms_iou": net.box_nms_iou,
         },
         "slots": {
             slot: None if getattr(net, slot) is None else _describe_module(slot, getattr(net, slot))

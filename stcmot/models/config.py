@@ -26,11 +26,15 @@ class DecodeConfig:
         score_threshold: detections below it are not passed to the tracker (official 0.1).
         one_per_location: keep only the best class of each map position (official: False, a
             position can give one detection per class).
+        box_nms_iou: class-agnostic box NMS after the top-K: a detection whose box overlaps a
+            higher-scored one by IoU > this is dropped (score 0), whatever the classes. None
+            (default, official): off; only the 3x3 peak NMS of each class map.
     """
 
     top_k: int = 200
     score_threshold: float = 0.1
     one_per_location: bool = False
+    box_nms_iou: float | None = None
 
     def __post_init__(self) -> None:
         if self.top_k < 1:
@@ -38,6 +42,10 @@ class DecodeConfig:
         if not 0 <= self.score_threshold <= 1:
             raise StcmotError(
                 f"expected a score in [0, 1], got {self.score_threshold}", field="score_threshold"
+            )
+        if self.box_nms_iou is not None and not 0 < self.box_nms_iou <= 1:
+            raise StcmotError(
+                f"expected an IoU in (0, 1] or null, got {self.box_nms_iou}", field="box_nms_iou"
             )
 
 

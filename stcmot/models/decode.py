@@ -1,4 +1,5 @@
-"""Decode the network's maps into detections: sigmoid, 3x3 max-pool NMS, top-K, boxes."""
+"""Decode the network's maps into detections: sigmoid, 3x3 max-pool NMS, top-K, boxes (and an
+optional class-agnostic box NMS)."""
 
 from __future__ import annotations
 
@@ -40,6 +41,7 @@ def decode(
     top_k: int = DecodeConfig.top_k,
     stride: int = 4,
     one_per_location: bool = DecodeConfig.one_per_location,
+    box_nms_iou: float | None = DecodeConfig.box_nms_iou,
 ) -> DecodedBatch:
     """Top-K peaks over all classes and positions (one flat top-K over C*H*W).
 
@@ -53,6 +55,15 @@ def decode(
         one_per_location: keep only the best class of each map position (official: False, a
             position can give one detection per class, e.g. both ``car`` and ``van`` for one
             vehicle the network finds ambiguous).
+        box_nms_iou: class-agnostic box NMS on the K boxes: a detection whose box overlaps a
+            higher-scored one by IoU > this gets score 0 and goes to the end (so a score
+            threshold drops it); None: off (official). The 3x3 peak NMS keeps two peaks two
+            cells apart, and ``one_per_location`` merges classes only at one position, so one
+            object can give two overlapping boxes (docs/trackers.md, "One object, one track").
+
+    Returns:
+        The K detections, scores descending per image (with ``box_nms_iou``, the kept ones
+        first, then the suppressed ones with score 0).
     """
     b, c, h, w = hm.shape
     k = min(top_k, c * h * w)
@@ -82,4 +93,35 @@ def decode(
     half_w, half_h = size[..., 0] / 2, size[..., 1] / 2
     boxes = torch.stack([xs - half_w, ys - half_h, xs + half_w, ys + half_h], dim=-1) * stride
     embeddings = None if emb is None else F.normalize(gather(emb), dim=-1)
+    if box_nms_iou is not None:
+        scores, order = suppress_overlaps(boxes, scores, box_nms_iou)
+        boxes = boxes.gather(1, order[..., None].expand(-1, -1, 4))
+        classes, index = classes.gather(1, order), index.gather(1, order)
+        if embeddings is not None:
+            embeddings = embeddings.gather(1, order[..., None].expand(-1, -1, embeddings.shape[2]))
     return DecodedBatch(boxes, scores, classes, embeddings, index)
+
+
+def suppress_overlaps(boxes: Tensor, scores: Tensor, iou: float) -> tuple[Tensor, Tensor]:
+    """Class-agnostic greedy box NMS of each image's detections.
+
+    Args:
+        boxes: (B, K, 4) ``x1, y1, x2, y2``.
+        scores: (B, K) scores, descending per image.
+        iou: a box overlapping a kept higher-scored box by IoU > this is suppressed.
+
+    Returns:
+        ``(scores, order)``: (B, K) scores re-ordered by ``order`` (the kept detections first,
+        in their order, then the suppressed ones with score 0), and (B, K) int64 ``order``,
+        the original position of each.
+    """
+    from torchvision.ops import nms
+
+    kept = torch.zeros_like(scores, dtype=torch.bool)  # (B, K)
+    for i in range(boxes.shape[0]):
+        kept[i, nms(boxes[i].float(), scores[i].float(), float(iou))] = True
+    masked = torch.where(kept, scores, torch.zeros_like(scores))
+    # kept detections first, each group in its original (descending) order
+    position = torch.arange(scores.shape[1], device=scores.device).expand_as(scores)
+    order = (position + (~kept) * scores.shape[1]).argsort(dim=1)  # (B, K)
+    return masked.gather(1, order), order

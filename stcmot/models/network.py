@@ -39,6 +39,7 @@ class STCMOTNet(nn.Module):
         top_k: detections kept per frame by the decode (official 200).
         score_threshold: the streaming step drops detections scoring below this.
         one_per_location: the decode keeps only the best class of each map position.
+        box_nms_iou: the decode's class-agnostic box NMS IoU, or None (off).
 
     Outputs of :meth:`forward`: ``(prev, cur)`` dicts; ``prev`` has ``hm`` (B, C, h, w) logits
     and ``id`` (B, D, h, w) from the plain heads; ``cur`` has ``hm`` (refined by TDRM when
@@ -58,6 +59,7 @@ class STCMOTNet(nn.Module):
         top_k: int = DecodeConfig.top_k,
         score_threshold: float = DecodeConfig.score_threshold,
         one_per_location: bool = DecodeConfig.one_per_location,
+        box_nms_iou: float | None = DecodeConfig.box_nms_iou,
     ) -> None:
         super().__init__()
         from stcmot.slots import check_slot
@@ -77,6 +79,7 @@ class STCMOTNet(nn.Module):
                 "top_k": top_k,
                 "score_threshold": score_threshold,
                 "one_per_location": one_per_location,
+                "box_nms_iou": box_nms_iou,
             }
         )
         self._prev: dict[str, Tensor] | None = None
@@ -93,6 +96,7 @@ class STCMOTNet(nn.Module):
         self.top_k = decode.top_k
         self.score_threshold = decode.score_threshold
         self.one_per_location = decode.one_per_location
+        self.box_nms_iou = decode.box_nms_iou
 
     def decode_maps(self, out: Mapping[str, Tensor], with_embeddings: bool = True):
         """:func:`~stcmot.models.decode.decode` of a frame's head outputs with this network's
@@ -104,6 +108,7 @@ class STCMOTNet(nn.Module):
             out["id"] if with_embeddings else None,
             top_k=self.top_k,
             one_per_location=self.one_per_location,
+            box_nms_iou=self.box_nms_iou,
         )
 
     # -- the two-frame forward (training, validation) -------------------------------------------

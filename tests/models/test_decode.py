@@ -60,3 +60,62 @@ def test_the_recipe_sets_the_decode_of_the_streaming_step():
     assert err.value.field == "model.decode.one_per_locaton"
     with pytest.raises(StcmotError, match="model.decode"):
         build_model("synthetic", overrides=["model.backbone={name: tiny}", "model.decode.topk=3"])
+
+
+def _two_peaks():
+    """One object seen as two peaks two cells apart (3x3 peak NMS keeps both), in two classes
+    (one_per_location cannot merge them), and a separate object far away."""
+    logit = torch.full((1, 2, 8, 12), -8.0)
+    logit[0, 0, 3, 4] = 1.0  # car at 0.73, centre cell (4, 3)
+    logit[0, 1, 3, 6] = 0.5  # van at 0.62, two cells to the right: the same vehicle
+    logit[0, 0, 6, 10] = 0.0  # another car at 0.5
+    wh = torch.full((1, 2, 8, 12), 8.0)  # 8 x 8 cells: the two first boxes overlap at IoU 0.6
+    reg = torch.zeros((1, 2, 8, 12))
+    emb = torch.randn(1, 4, 8, 12, generator=torch.Generator().manual_seed(0))
+    return logit, wh, reg, emb
+
+
+def test_box_nms_is_off_by_default_and_keeps_two_peaks_of_one_object():
+    out = decode(*_two_peaks(), top_k=4, one_per_location=True)
+    assert out.classes[0, :3].tolist() == [0, 1, 0]
+    assert [round(float(s), 2) for s in out.scores[0, :3]] == [0.73, 0.62, 0.5]
+
+
+@pytest.mark.parametrize("iou, kept", [(0.5, 2), (0.59, 2), (0.61, 3), (0.7, 3)])
+def test_box_nms_drops_the_lower_of_two_overlapping_boxes_whatever_their_classes(iou, kept):
+    base = decode(*_two_peaks(), top_k=4, one_per_location=True)
+    out = decode(*_two_peaks(), top_k=4, one_per_location=True, box_nms_iou=iou)
+    # IoU of the two first boxes: 8x8 cells shifted by 2 -> 6 * 8 / (2 * 64 - 48) = 0.6 (> 0.5)
+    assert int((out.scores[0] > 0.3).sum()) == kept
+    if kept == 2:
+        assert out.classes[0, :2].tolist() == [0, 0]  # the van, the lower score, went
+        assert out.index[0, :2].tolist() == [3 * 12 + 4, 6 * 12 + 10]
+        assert float(out.scores[0, 2]) < 1e-3  # a background peak, kept
+        assert float(out.scores[0, 3]) == 0.0  # the suppressed one, at the end with score 0
+        assert out.index[0, 3] == 3 * 12 + 6
+        # every field moved with its detection
+        for k in range(4):
+            j = int((base.index[0] == out.index[0, k]).nonzero()[0, 0])
+            assert torch.equal(out.boxes[0, k], base.boxes[0, j])
+            assert torch.equal(out.embeddings[0, k], base.embeddings[0, j])
+            assert out.classes[0, k] == base.classes[0, j]
+    else:
+        for name in ("boxes", "scores", "classes", "index", "embeddings"):
+            assert torch.equal(getattr(out, name), getattr(base, name))
+
+
+def test_box_nms_iou_reaches_the_streaming_step_from_the_recipe():
+    net = build_model(
+        "synthetic",
+        overrides=[
+            "model.backbone={name: tiny}",
+            "model.head_conv=16",
+            "data.input_size=[64,96]",
+            "model.decode.box_nms_iou=0.7",
+        ],
+    )
+    assert net.box_nms_iou == 0.7
+    net.configure_decode({})
+    assert net.box_nms_iou is None
+    with pytest.raises(StcmotError, match="box_nms_iou"):
+        net.configure_decode({"box_nms_iou": 1.5})
