@@ -65,7 +65,16 @@ def rows(out: str, title: str) -> list[list[str]]:
 
 
 @pytest.mark.parametrize(
-    "script", ["model.py", "data.py", "eval.py", "trackers.py", "train_step.py", "ablation.py"]
+    "script",
+    [
+        "model.py",
+        "data.py",
+        "eval.py",
+        "trackers.py",
+        "train_step.py",
+        "ablation.py",
+        "trackers_on_network.py",
+    ],
 )
 def test_help(script):
     assert "usage:" in run(script, "--help", timeout=60)
