@@ -18,8 +18,9 @@ tracks, so sharing its detections changes nothing. `--cache DIR` keeps the detec
 Prints, per test set, one Markdown table: MOTA, IDF1, HOTA, IDSW, FP, FN and the duplicate
 count "dup frames" (frames where two reported tracks overlap at IoU > --dup-iou; "dup pairs":
 such track pairs summed over frames, in brackets those whose two tracks have two classes;
-"dup ids": id pairs overlapping so in at least 5 frames), then the same count on the detections themselves
-(score >= 0.4, the reid tracker's band), split into same-class and cross-class pairs.
+"dup ids": id pairs overlapping so in at least 5 frames), then the same count on the
+detections themselves (score >= 0.4, the reid tracker's band), split into same-class and
+cross-class pairs, by day and by night (the generator's synth.json).
 """
 
 from __future__ import annotations
@@ -72,8 +73,6 @@ class CachedNet:
 
 
 def _save(path: Path, frames: list) -> None:
-    from stcmot.detections import Detections  # noqa: F401
-
     n = np.array([len(d) for d in frames])
     np.savez(
         path,
@@ -237,7 +236,6 @@ def main() -> int:
     parser.add_argument("--json", type=Path, help="write every number to this JSON file")
     args = parser.parse_args()
 
-    import torch
     from omegaconf import OmegaConf
 
     import stcmot
@@ -247,7 +245,6 @@ def main() -> int:
     from stcmot.track import categories_of, track_source, tracking_recipe
     from stcmot.trackers import TRACKERS as REGISTRY
 
-    torch.set_num_threads(max(1, torch.get_num_threads()))
     net = stcmot.load_model(args.ckpt).eval()
     overrides = [f"model.decode.{kv}" for kv in args.decode]
     cfg = OmegaConf.to_container(tracking_recipe(net, None, overrides), resolve=True)
