@@ -347,3 +347,64 @@ def test_an_error_message_shortens_a_huge_token(tmp_path, capsys):
     code, _, err = cli(capsys, "print-recipe", recipe, "data.batch_size=" + "9" * 16000 + "z")
     line = user_error(code, err, "characters)")
     assert len(line) < 1000
+
+
+# -- operating-system faults on real file systems (root only: a small tmpfs) ---------------------
+
+
+@pytest.fixture
+def small_fs(tmp_path):
+    """A mount factory: ``mount(size="16k", ro=False) -> Path`` (tmpfs); skips where mounting
+    is not allowed (not root, no mount namespace)."""
+    import shutil
+
+    mounted = []
+
+    def mount(size: str = "16k", ro: bool = False) -> Path:
+        where = tmp_path / f"fs{len(mounted)}"
+        where.mkdir()
+        opts = f"size={size}" + (",ro" if ro else "")
+        if shutil.which("mount") is None:
+            pytest.skip("no mount command")
+        proc = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
+            capture_output=True,
+            text=True,
+        )
+        if proc.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
+        mounted.append(where)
+        return where
+
+    yield mount
+    for where in mounted:
+        subprocess.run(["umount", str(where)], capture_output=True)
+
+
+def test_a_read_only_file_system_is_refused_before_the_work(tmp_path, capsys, small_fs):
+    ro = small_fs(ro=True)
+    code, _, err = cli(
+        capsys, "track", "--detections", _det(tmp_path / "d" / "s.txt"), "--out", ro / "out"
+    )
+    user_error(code, err, "--out", "cannot write here", "Read-only file system", str(ro))
+    gt, results = _eval_inputs(tmp_path)
+    code, out, err = cli(capsys, "eval", "--gt", gt, "--results", results, "--json", ro / "r.json")
+    user_error(code, err, "--json", "Read-only file system")
+    assert out == ""
+
+
+def test_a_full_disk_is_one_line_and_leaves_nothing_half_written(tmp_path, capsys, small_fs):
+    full = small_fs(size="16k")
+    rows = "".join(
+        f"{f},-1,{(7 * k) % 900},{(13 * k) % 500},20,20,0.9,-1,-1,-1\n"
+        for f in range(1, 41)
+        for k in range(60)
+    )
+    dets = _det(tmp_path / "d" / "big.txt", rows)  # its results are far larger than 16 KiB
+    code, _, err = cli(
+        capsys, "track", "--detections", dets, "--out", full / "out", "--no-progress"
+    )
+    line = user_error(code, err, "No space left on device")
+    assert "Traceback" not in line
+    left = sorted(p.name for p in (full / "out").iterdir()) if (full / "out").exists() else []
+    assert left == [], left  # neither a half result file nor its temporary file
