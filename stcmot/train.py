@@ -227,6 +227,10 @@ def fit(
         run_dir = None
     if cfg is None:
         raise StcmotError("fit needs a recipe (--recipe) or a run to resume (--resume)")
+    if run_dir is None:  # before the data and the network: a run folder can be made there
+        from stcmot._io import check_output_dir
+
+        check_output_dir(cfg.run.root, what="run.root")
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
     from stcmot.models.network import build_network
 

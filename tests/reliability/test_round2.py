@@ -391,6 +391,18 @@ def test_a_read_only_file_system_is_refused_before_the_work(tmp_path, capsys, sm
     code, out, err = cli(capsys, "eval", "--gt", gt, "--results", results, "--json", ro / "r.json")
     user_error(code, err, "--json", "Read-only file system")
     assert out == ""
+    # fit: before the data is written or the network built
+    code, _, err = cli(
+        capsys,
+        "fit",
+        "--recipe",
+        "synthetic",
+        f"run.root={ro}/runs",
+        f"data.train={tmp_path}/never",
+        "data.val=null",
+    )
+    user_error(code, err, "run.root", "Read-only file system")
+    assert not (tmp_path / "never").exists()
 
 
 def test_a_full_disk_is_one_line_and_leaves_nothing_half_written(tmp_path, capsys, small_fs):
