@@ -420,3 +420,29 @@ def test_a_full_disk_is_one_line_and_leaves_nothing_half_written(tmp_path, capsy
     assert "Traceback" not in line
     left = sorted(p.name for p in (full / "out").iterdir()) if (full / "out").exists() else []
     assert left == [], left  # neither a half result file nor its temporary file
+
+
+def test_a_bad_value_for_any_recipe_key_loads_or_gives_one_line(capsys):
+    """Every leaf key of the resolved synthetic recipe, with values of the wrong kind: the
+    recipe either validates or the error is one line."""
+    from omegaconf import OmegaConf
+
+    from stcmot import load_recipe
+
+    tree = OmegaConf.to_container(load_recipe("synthetic"), resolve=True)
+
+    def leaves(node, prefix=""):
+        for k, v in node.items():
+            key = f"{prefix}{k}"
+            if isinstance(v, dict) and v and "name" not in v:
+                yield from leaves(v, key + ".")
+            else:
+                yield key
+
+    keys = [k for k in leaves(tree) if k not in ("name", "imports")]
+    assert len(keys) > 60
+    for key in keys:
+        for value in ("abc", "[1, {a: 2}]"):
+            code, _, err = cli(capsys, "print-recipe", "synthetic", f"{key}={value}")
+            if code != 0:  # one line (a key another one interpolates may be named there)
+                user_error(code, err)
