@@ -21,14 +21,25 @@ from stcmot.trackers import TRACKERS, InvalidDetectionsWarning
 from ._helpers import cli, nothing_left, user_error
 
 # Every registered tracker is tested (TRACKERS.list()), with its defaults unless named here.
+# optional: more configurations of a tracker (a new tracker is tested without an entry)
 SETTINGS = {
     "bytetrack": {"bytetrack-iou": {"mode": "iou"}, "bytetrack-reid": {"mode": "reid"}},
-    "sort": {"sort": {"max_age": 3, "min_hits": 1}},
-    # official min_hits 3: a track born after frame 3 is reported at its 4th detection
-    "ocsort": {"ocsort": {"min_hits": 1}, "ocsort-byte": {"min_hits": 1, "use_byte": True}},
+    "sort": {"sort": {"max_age": 3}},
+    "ocsort": {"ocsort": {}, "ocsort-byte": {"use_byte": True}},
 }
+
+
+def _generic(name: str) -> dict:
+    """What every tracker is tested with: a track reported from its first detection (these
+    tests check which frames report, not a confirmation delay such as SORT's min_hits 3)."""
+    import inspect
+
+    params = inspect.signature(TRACKERS.get(name)).parameters
+    return {"min_hits": 1} if "min_hits" in params else {}
+
+
 SPECS = {
-    key: {"name": name, **params}
+    key: {"name": name, **_generic(name), **params}
     for name in TRACKERS.list()
     for key, params in SETTINGS.get(name, {name: {}}).items()
 }
