@@ -24,11 +24,13 @@ import os
 import re
 import types
 import typing
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Any, Union
 
 from stcmot._io import atomic_write
+from stcmot._typecheck import describe as _describe
+from stcmot._typecheck import matches, type_name
 from stcmot.errors import RecipeError, RegistryError, StcmotError, did_you_mean
 
 __all__ = [
@@ -439,72 +441,34 @@ def plugin_paths(schema: type | None = None) -> dict[str, str]:
 
 
 def _type_name(tp: Any) -> str:
+    """The schema's own markers and sections, then the plain types (:mod:`stcmot._typecheck`)."""
     tp, meta = _unwrap(tp)
     if _marker(meta, Plugin):
         return "a plugin name or {name: ..., ...}"
-    origin = typing.get_origin(tp)
-    if tp is dict or origin is dict:
-        return "a mapping"
-    if origin in _UNIONS:
+    if typing.get_origin(tp) in _UNIONS:
         args = [a for a in typing.get_args(tp) if a is not type(None)]
         names = " or ".join(_type_name(a) for a in args)
         return names + (" or null" if len(args) < len(typing.get_args(tp)) else "")
-    if origin is Literal:
-        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
-    if origin in (list, Sequence):
-        (arg,) = typing.get_args(tp) or (Any,)
-        return f"a list of {_type_name(arg)}"
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if len(args) == 2 and args[1] is Ellipsis:
-            return f"a list of {_type_name(args[0])}"
-        return f"a list of {len(args)} ({', '.join(_type_name(a) for a in args)})"
     if dataclasses.is_dataclass(tp):
         return "a section (mapping)"
-    return getattr(tp, "__name__", str(tp))
+    return type_name(tp)
 
 
 def _matches(value: Any, tp: Any) -> bool:
-    """Shallow type test (lists, tuples and sections are walked by the caller)."""
+    """Shallow type test of the schema's markers and sections (their fields are walked by the
+    caller); plain types by :func:`stcmot._typecheck.matches`."""
     tp, meta = _unwrap(tp)
-    origin = typing.get_origin(tp)
-    if tp is Any:
-        return True
     if _marker(meta, Plugin):
         if value is None:
-            return origin in _UNIONS and type(None) in typing.get_args(tp)
+            return typing.get_origin(tp) in _UNIONS and type(None) in typing.get_args(tp)
         return isinstance(value, str) or (
             isinstance(value, dict) and isinstance(value.get("name"), str)
         )
-    if origin in _UNIONS:
+    if typing.get_origin(tp) in _UNIONS:
         return any(_matches(value, a) for a in typing.get_args(tp))
-    if tp is type(None):
-        return value is None
-    if origin is Literal:
-        return value in typing.get_args(tp)
-    if tp is dict or origin is dict or dataclasses.is_dataclass(tp):
+    if dataclasses.is_dataclass(tp):
         return isinstance(value, dict)
-    if origin is list:
-        (arg,) = typing.get_args(tp)
-        return isinstance(value, list) and all(_matches(v, arg) for v in value)
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, (list, tuple)):
-            return False
-        if len(args) == 2 and args[1] is Ellipsis:
-            return all(_matches(v, args[0]) for v in value)
-        return len(value) == len(args) and all(
-            _matches(v, a) for v, a in zip(value, args, strict=True)
-        )
-    if tp is bool:
-        return isinstance(value, bool)
-    if tp is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if tp is float:
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if tp is str:
-        return isinstance(value, str)
-    return isinstance(value, tp)
+    return matches(value, tp)
 
 
 class _Build:
@@ -607,15 +571,6 @@ class _Build:
             if marker.construct:
                 self.construct(marker.resolve(), dict(value), key)
         return copy.deepcopy(value)
-
-
-def _describe(value: Any) -> str:
-    if value is None:
-        return "null"
-    text = repr(value)
-    if len(text) > 40:
-        text = text[:37] + "..."
-    return f"{type(value).__name__} {text}"
 
 
 def instantiate(cls: type, value: Mapping, key: str = "") -> Any:
