@@ -9,6 +9,7 @@ protocol, a forward reference it cannot resolve) accepts any value.
 from __future__ import annotations
 
 import collections.abc as cabc
+import functools
 import inspect
 import numbers
 import os
@@ -22,6 +23,7 @@ __all__ = ["parameter_types", "matches", "type_name", "describe"]
 _UNIONS = (Union, types.UnionType)
 
 
+@functools.lru_cache(maxsize=512)
 def parameter_types(fn: Any) -> dict[str, Any]:
     """Parameter name -> resolved annotation of a callable (a class: its constructor; a
     replaced ``__signature__`` is honoured). Unresolvable annotations are left out."""
