@@ -1,0 +1,444 @@
+"""Why does a temporal head help or not? Inference-time interventions on the ablation's
+trained checkpoints, and what the heads compute on the unseen test sets.
+
+For every trained run of ``benchmarks/ablation.py`` that has a TEBM or a TDRM (arms ``tebm``,
+``tdrm``, ``stcmot``), the run's ``last.ckpt`` tracks the fixed test sets once as trained and
+once under each intervention that removes one part of the temporal machinery, all else equal
+(same weights, same tracker, same frames):
+
+    no temporal      every frame is its own previous frame (TEBM and TDRM see no frame t-1,
+                     as on the first frame of a video)
+    descriptor off   TEBM's channel descriptor W_s = 0, so ID-hat_t = psi(ID_t)  (TEBM only)
+    correlation off  TDRM's correlation branch M-hat = 0, so the refinement sees only FM_t
+                     (TDRM only)
+    tdrm bypassed    the plain heatmap of FM_t (the head frame t-1 uses) instead of TDRM's
+                     refinement (TDRM only)
+
+The paired difference (intervention - as trained, same checkpoint) says how much the trained
+network relies on that part; over the seeds it gets a mean and a 95 % t interval like the
+ablation table. A part whose removal changes nothing has learned to be ignored.
+
+While it tracks as trained it records what the heads compute, per frame:
+
+- TEBM: the descriptor W_s (its mean magnitude, how much it varies from frame to frame and from
+  channel to channel), the boost ``||ID_t * W_s|| / ||ID_t||``, and for the official variant
+  the descriptor BatchNorm's normalised input z at inference (running statistics) against the
+  same input normalised as in training with the recipe's batch of 2 (batch statistics over 2
+  samples are exactly +-1 whenever the two differ, so in training W_s is gamma * sign + beta).
+- TDRM: how many of the K picks of frame t-1 score above the detection threshold (the rest are
+  background), the share of MAX-CSAM's channel and spatial gates that are saturated (sigmoid
+  below 0.01 or above 0.99), and how much the correlation branch moves the refinement's
+  output (``||psi([M-hat, FM]) - psi([0, FM])|| / ||psi([M-hat, FM])||``).
+
+Usage::
+
+    python benchmarks/ablation_probe.py --runs /work/abl-runs            # every trained run
+    python benchmarks/ablation_probe.py --runs /work/abl-runs --arms tebm --seeds 1
+    python benchmarks/ablation_probe.py --report                         # only the tables
+
+One JSON per run goes to ``<results>/<schedule>/probe/<arm>-seed<N>.json`` (a run whose JSON
+exists is skipped). docs/ablation.md reads the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import math
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+import ablation  # noqa: E402
+from _common import conditions, cpu_model, table  # noqa: E402
+
+TEMPORAL_ARMS = ("tebm", "tdrm", "stcmot")
+SCORES = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "Recall", "Precision")
+DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW")
+SATURATED_LOGIT = math.log(99.0)  # |logit| above this: sigmoid < 0.01 or > 0.99
+
+
+def interventions_of(net) -> list[str]:
+    """The interventions that apply to ``net`` (``as trained`` first)."""
+    names = ["as trained"]
+    if net.tebm is not None or net.tdrm is not None:
+        names.append("no temporal")
+    if net.tebm is not None:
+        names.append("descriptor off")
+    if net.tdrm is not None:
+        names += ["correlation off", "tdrm bypassed"]
+    return names
+
+
+class SelfPaired:
+    """A streaming network whose every frame is its own previous frame (no temporal input)."""
+
+    def __init__(self, net) -> None:
+        self.net = net
+
+    def reset(self) -> None:
+        self.net.reset()
+
+    def step(self, image):
+        self.net.reset()  # the first frame of a video pairs with itself (official)
+        return self.net.step(image)
+
+
+@contextlib.contextmanager
+def intervention(net, name: str):
+    """Yield the streaming network to track with under intervention ``name``; hooks are removed
+    on exit, so ``net`` is as trained again afterwards."""
+    import torch
+
+    handles = []
+    target = net
+    if name == "no temporal":
+        target = SelfPaired(net)
+    elif name == "descriptor off":
+        handles.append(net.tebm.W.register_forward_hook(lambda m, i, out: torch.zeros_like(out)))
+    elif name == "correlation off":
+        handles.append(net.tdrm.conv.register_forward_hook(lambda m, i, out: torch.zeros_like(out)))
+    elif name == "tdrm bypassed":
+
+        def plain_head(module, args, out):
+            fm = args[3]  # (prev_hm, prev_id, cur_id, cur_fm)
+            return net.det.heatmap(fm) if module.outputs_heatmap else fm
+
+        handles.append(net.tdrm.register_forward_hook(plain_head))
+    elif name != "as trained":
+        raise ValueError(f"unknown intervention {name!r}")
+    try:
+        yield target
+    finally:
+        for h in handles:
+            h.remove()
+
+
+class HeadRecorder:
+    """Forward hooks that record what TEBM and TDRM compute, per streamed frame."""
+
+    def __init__(self, net, score_threshold: float) -> None:
+        self.net = net
+        self.threshold = score_threshold
+        self.rows: dict[str, list] = {}
+        self._w_s = None
+        self._handles = []
+
+    def _add(self, key: str, value) -> None:
+        self.rows.setdefault(key, []).append(value)
+
+    def __enter__(self) -> HeadRecorder:
+        net = self.net
+        if net.tebm is not None:
+            self._handles.append(net.tebm.W[0].register_forward_hook(self._tebm_conv))
+            self._handles.append(net.tebm.W.register_forward_hook(self._tebm_descriptor))
+            self._handles.append(net.tebm.register_forward_hook(self._tebm_out))
+        if net.tdrm is not None:
+            self._handles.append(net.tdrm.register_forward_pre_hook(self._tdrm_picks))
+            saan = net.tdrm.SAAN
+            self._handles.append(saan.c_attention.register_forward_hook(self._gate("channel")))
+            self._handles.append(saan.s_attention.register_forward_hook(self._gate("spatial")))
+            self._handles.append(net.tdrm.c_attention.register_forward_pre_hook(self._tdrm_psi))
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for h in self._handles:
+            h.remove()
+
+    # -- TEBM
+    def _tebm_conv(self, module, args, out) -> None:
+        self._add("tebm_x", out.detach().reshape(-1).double().cpu())  # (D,) descriptor input
+
+    def _tebm_descriptor(self, module, args, out) -> None:
+        self._w_s = out.detach()
+        self._add("tebm_w_s", out.detach().reshape(-1).double().cpu())  # (D,)
+
+    def _tebm_out(self, module, args, out) -> None:
+        cur = args[1]
+        self._add("tebm_boost", float((cur * self._w_s).norm() / cur.norm().clamp_min(1e-12)))
+
+    # -- TDRM
+    def _tdrm_picks(self, module, args) -> None:
+        from stcmot.ops import pick_up
+
+        prev_hm, prev_id = args[0], args[1]
+        picks = pick_up(prev_hm, prev_id, module.top_k, two_stage=module.variant == "official")
+        self._add("tdrm_picks_above", float((picks.scores >= self.threshold).sum()))
+        self._add("tdrm_pick_score", float(picks.scores.mean()))
+
+    def _gate(self, which: str):
+        def hook(module, args, out) -> None:
+            self._add(f"tdrm_{which}_saturated", float((out.abs() > SATURATED_LOGIT).float().mean()))
+
+        return hook
+
+    def _tdrm_psi(self, module, args) -> None:
+        import torch
+
+        fused = args[0]
+        tdrm = self.net.tdrm
+        with torch.inference_mode():  # .forward: not through this hook again
+            full = module.forward(fused)
+            blank = fused.clone()
+            if tdrm.variant == "official":  # [M-hat, FM_t]
+                blank[:, : tdrm.compress] = 0
+            else:  # [FM_t, M-hat]
+                blank[:, tdrm.in_channels :] = 0
+            without = module.forward(blank)
+        self._add("tdrm_mhat_effect", float((full - without).norm() / full.norm().clamp_min(1e-12)))
+
+    def summary(self) -> dict:
+        """Per-run statistics of what was recorded (plain floats)."""
+        import torch
+
+        out: dict[str, float] = {}
+        for key in ("tebm_boost", "tdrm_picks_above", "tdrm_pick_score", "tdrm_mhat_effect"):
+            if key in self.rows:
+                out[key] = statistics.fmean(self.rows[key])
+        for which in ("channel", "spatial"):
+            key = f"tdrm_{which}_saturated"
+            if key in self.rows:
+                out[key] = statistics.fmean(self.rows[key])
+        if "tebm_w_s" in self.rows:
+            w = torch.stack(self.rows["tebm_w_s"])  # (N, D)
+            out["tebm_ws_abs"] = float(w.abs().mean())
+            out["tebm_ws_frame_sd"] = float(w.std(dim=0).mean()) if len(w) > 1 else 0.0
+            out["tebm_ws_channel_sd"] = float(w.mean(dim=0).std())
+            norm = self.net.tebm.W[1]
+            if isinstance(norm, torch.nn.BatchNorm2d) and norm.running_var is not None:
+                x = torch.stack(self.rows["tebm_x"])  # (N, D)
+                mean = norm.running_mean.double().cpu()
+                var = norm.running_var.double().cpu()
+                z = (x - mean) / torch.sqrt(var + norm.eps)
+                out["tebm_z_infer_abs"] = float(z.abs().mean())
+                out["tebm_gamma_abs"] = float(norm.weight.detach().abs().mean())
+                out["tebm_beta_abs"] = float(norm.bias.detach().abs().mean())
+                if len(x) > 1:  # consecutive frames as the training's batch of two
+                    a, b = x[:-1], x[1:]
+                    half = (a - b) / 2
+                    z_train = half / torch.sqrt(half * half + norm.eps)
+                    out["tebm_z_train_abs"] = float(z_train.abs().mean())
+        return out
+
+
+def probe_run(ckpt: Path, tests: dict[str, Path], hota: bool, log=sys.stderr) -> dict:
+    """Track every test set with ``ckpt`` under each intervention; returns scores and stats."""
+    from omegaconf import OmegaConf
+
+    from stcmot.models import load_model
+    from stcmot.track import categories_of, track_and_evaluate, tracking_recipe
+
+    net = load_model(ckpt)
+    cfg = OmegaConf.to_container(tracking_recipe(net), resolve=True)
+    categories = categories_of(cfg)
+    doc: dict = {"interventions": {}, "stats": {}}
+    for name in interventions_of(net):
+        scores = {}
+        for test, gt in tests.items():
+            start = time.perf_counter()
+            with intervention(net, name) as target:
+                recorder = HeadRecorder(net, net.score_threshold) if name == "as trained" else None
+                with recorder or contextlib.nullcontext():
+                    result = track_and_evaluate(
+                        target, gt, cfg["tracker"], "visdrone", categories=categories, hota=hota
+                    )
+            overall = result.overall.to_dict()
+            scores[test] = {k: overall[k] for k in SCORES if k in overall}
+            if recorder is not None:
+                doc["stats"][test] = recorder.summary()
+            print(
+                f"#   {name:16s} {test:10s} MOTA {overall['MOTA']:5.1f} IDF1 "
+                f"{overall['IDF1']:5.1f} ({time.perf_counter() - start:.0f} s)",
+                file=log,
+                flush=True,
+            )
+        doc["interventions"][name] = scores
+    return doc
+
+
+# -- the report -------------------------------------------------------------------------------
+STAT_ROWS = (
+    ("tebm_ws_abs", "TEBM mean |W_s|"),
+    ("tebm_ws_frame_sd", "TEBM W_s sd over frames (mean over channels)"),
+    ("tebm_ws_channel_sd", "TEBM W_s sd over channels"),
+    ("tebm_boost", "TEBM boost ||ID_t W_s|| / ||ID_t||"),
+    ("tebm_z_infer_abs", "TEBM BN mean |z|, inference (running stats)"),
+    ("tebm_z_train_abs", "TEBM BN mean |z|, training batch of 2"),
+    ("tebm_gamma_abs", "TEBM BN mean |gamma|"),
+    ("tebm_beta_abs", "TEBM BN mean |beta|"),
+    ("tdrm_picks_above", "TDRM picks of K above the score threshold"),
+    ("tdrm_pick_score", "TDRM mean pick score"),
+    ("tdrm_channel_saturated", "TDRM channel gates saturated (share)"),
+    ("tdrm_spatial_saturated", "TDRM spatial gates saturated (share)"),
+    ("tdrm_mhat_effect", "TDRM ||psi([M-hat,FM]) - psi([0,FM])|| / ||psi||"),
+)
+
+
+def report(docs: list[dict]) -> str:
+    if not docs:
+        return "no probed runs yet"
+    by_arm: dict[str, dict[int, dict]] = {}
+    for d in docs:
+        by_arm.setdefault(d["arm"], {})[d["seed"]] = d
+    arms = [a for a in TEMPORAL_ARMS if a in by_arm]
+    tests = list(dict.fromkeys(t for d in docs for t in d["tests"]))
+    commits = sorted({d["commit"][:10] + ("+dirty" if d.get("dirty") else "") for d in docs})
+    lines = [f"# probe code commit(s): {', '.join(commits)}"]
+    for test in tests:
+        rows = []
+        for arm in arms:
+            runs = by_arm[arm]
+            names = list(dict.fromkeys(n for d in runs.values() for n in d["interventions"]))
+            base = {
+                s: d["interventions"]["as trained"].get(test, {}) for s, d in runs.items()
+            }
+            for name in names:
+                other = {s: d["interventions"].get(name, {}).get(test, {}) for s, d in runs.items()}
+                if name == "as trained":
+                    cells = [
+                        ablation.mean_sd([v.get(m) for v in other.values() if v]) for m in DELTAS
+                    ]
+                else:
+                    cells = [
+                        ablation.paired(
+                            {s: v.get(m) for s, v in base.items() if v},
+                            {s: v.get(m) for s, v in other.items() if v},
+                        )
+                        for m in DELTAS
+                    ]
+                rows.append([arm, len(runs), name, *cells])
+        lines.append(
+            table(
+                ["arm", "seeds", "intervention", *DELTAS],
+                rows,
+                f"## {test}: as trained (mean ± sd), and each intervention's paired difference "
+                "to it (mean [95 % CI] over seeds)",
+            )
+        )
+        stat_rows = []
+        for key, label in STAT_ROWS:
+            cells = []
+            for arm in arms:
+                values = [d["stats"].get(test, {}).get(key) for d in by_arm[arm].values()]
+                cells.append(ablation.mean_sd([v for v in values if v is not None]))
+            if any(c != "-" for c in cells):
+                stat_rows.append([label, *cells])
+        if stat_rows:
+            lines.append(
+                table(["as trained", *arms], stat_rows, f"## {test}: what the heads compute")
+            )
+    return "\n".join(lines)
+
+
+def load_probes(folder: Path) -> list[dict]:
+    return [json.loads(p.read_text()) for p in sorted(folder.glob("*-seed*.json"))]
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(
+        description=__doc__.split("\n\n")[0],
+        epilog="Interventions: no temporal, descriptor off (TEBM), correlation off and tdrm "
+        "bypassed (TDRM). Arms: " + ", ".join(TEMPORAL_ARMS) + ".",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument(
+        "--arms",
+        type=lambda t: [a for a in ablation._names(t) if a in TEMPORAL_ARMS],
+        default=list(TEMPORAL_ARMS),
+        help="comma-separated (tebm,tdrm,stcmot; fairmot has nothing to probe)",
+    )
+    p.add_argument("--seeds", type=ablation._seeds, default=[1, 2, 3], help="seeds (1,2,3)")
+    p.add_argument(
+        "--schedule", choices=ablation.SCHEDULES, default="main", help="training length (main)"
+    )
+    p.add_argument(
+        "--tests",
+        default="8-scene,night,look-alike",
+        help="comma-separated test sets of the schedule (8-scene,night,look-alike)",
+    )
+    p.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("runs/ablation"),
+        help="the ablation's run folders and test sets (runs/ablation)",
+    )
+    p.add_argument(
+        "--results",
+        type=Path,
+        default=Path(__file__).resolve().parent / "results" / "ablation",
+        help="results root: JSONs go to <results>/<schedule>/probe/ (benchmarks/results/ablation)",
+    )
+    p.add_argument("--report", action="store_true", help="only print the tables of probed runs")
+    return p.parse_args(argv)
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    schedule = ablation.SCHEDULES[args.schedule]
+    out_dir = args.results / args.schedule / "probe"
+    if not args.report:
+        import torch
+
+        wanted = [t.strip() for t in args.tests.split(",") if t.strip()]
+        known = {t.name: t for t in schedule.tests}
+        unknown = [t for t in wanted if t not in known]
+        if unknown:
+            print(
+                f"ablation_probe.py: unknown test set(s) {', '.join(unknown)} for schedule "
+                f"{args.schedule}; choose from {', '.join(known)}",
+                file=sys.stderr,
+            )
+            return 2
+        runs = args.runs.resolve()
+        hota = ablation._has_trackeval()
+        code = ablation._code_commit()
+        torch.set_grad_enabled(False)
+        for seed in args.seeds:
+            for arm in args.arms:
+                out = out_dir / f"{arm}-seed{seed}.json"
+                run_dir = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}"
+                ckpt = run_dir / "checkpoints" / "last.ckpt"
+                if out.is_file():
+                    print(f"# {arm} seed {seed}: probed ({out}), skipped", file=sys.stderr)
+                    continue
+                if not (run_dir / "fit-done.json").is_file() or not ckpt.is_file():
+                    print(f"# {arm} seed {seed}: not trained yet ({run_dir})", file=sys.stderr)
+                    continue
+                tests = {}
+                for name in wanted:
+                    gt = runs / "testsets" / f"test-{name}"
+                    if gt.is_dir():
+                        tests[name] = gt
+                if not tests:
+                    print(f"# no test sets under {runs / 'testsets'}", file=sys.stderr)
+                    return 2
+                print(f"# {arm} seed {seed}: {ckpt}", file=sys.stderr, flush=True)
+                doc = probe_run(ckpt, tests, hota)
+                ablation._write_json(
+                    out,
+                    {
+                        "arm": arm,
+                        "seed": seed,
+                        "schedule": args.schedule,
+                        **code,
+                        "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
+                        "threads": torch.get_num_threads(),
+                        "date": time.strftime("%Y-%m-%d %H:%M"),
+                        "tests": {n: known[n].describe() for n in tests},
+                        **doc,
+                    },
+                )
+                print(f"# {arm} seed {seed}: wrote {out}", file=sys.stderr, flush=True)
+    print(conditions())
+    print(report(load_probes(out_dir)))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

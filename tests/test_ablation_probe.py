@@ -1,0 +1,128 @@
+"""benchmarks/ablation_probe.py's interventions on a real (tiny) network: each removes exactly
+the part it names, and the network is as trained again after it."""
+
+from __future__ import annotations
+
+import copy
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+
+import ablation_probe as probe  # noqa: E402
+
+from stcmot import build_model, load_recipe  # noqa: E402
+
+TINY = ["model.backbone={name: tiny}", "model.head_conv=16", "data.input_size=[64,96]"]
+
+
+@pytest.fixture(scope="module")
+def net():
+    torch.manual_seed(0)
+    net = build_model(load_recipe("synthetic", TINY)).eval()
+    # TEBM's descriptor norm starts at gamma = beta = 0 (W_s = 0): give it weights, as training does
+    with torch.no_grad():
+        net.tebm.W[1].weight.normal_(0, 1)
+        net.tebm.W[1].bias.normal_(0, 0.5)
+        net.tebm.W[1].running_var.fill_(0.5)
+    return net
+
+
+def _frames():
+    g = torch.Generator().manual_seed(1)
+    return torch.rand(1, 3, 64, 96, generator=g), torch.rand(1, 3, 64, 96, generator=g)
+
+
+def test_interventions_apply_to_the_heads_present(net):
+    assert probe.interventions_of(net) == [
+        "as trained",
+        "no temporal",
+        "descriptor off",
+        "correlation off",
+        "tdrm bypassed",
+    ]
+    fair = build_model(load_recipe("synthetic-fairmot", TINY))
+    assert probe.interventions_of(fair) == ["as trained"]
+
+
+@torch.no_grad()
+def test_each_intervention_removes_its_part_and_only_while_active(net):
+    prev_img, cur_img = _frames()
+    _, trained = net(prev_img, cur_img)
+    fm = net.backbone(cur_img)
+    fm_prev = net.backbone(prev_img)
+    prev = net.previous_outputs(fm_prev)
+
+    with probe.intervention(net, "descriptor off"):
+        _, out = net(prev_img, cur_img)
+    psi_only = net.tebm.psi(net.reid(fm))  # ID-hat = psi(ID_t)
+    torch.testing.assert_close(out["id"], psi_only)
+    assert not torch.allclose(out["id"], trained["id"])
+
+    with probe.intervention(net, "correlation off"):
+        _, out = net(prev_img, cur_img)
+    boosted = net.tebm(prev["id"], net.reid(fm))
+    m_hat = net.tdrm.conv(net.tdrm.SAAN(net.tdrm.pick_and_correlate(prev["hm"], prev["id"], boosted)))
+    fused = torch.cat((torch.zeros_like(m_hat), fm), dim=1)  # official order [M-hat, FM_t]
+    torch.testing.assert_close(out["hm"], net.det.heatmap(net.tdrm.psi(fused)))
+    assert not torch.allclose(out["hm"], trained["hm"])
+
+    with probe.intervention(net, "tdrm bypassed"):
+        _, out = net(prev_img, cur_img)
+    torch.testing.assert_close(out["hm"], net.det.heatmap(fm))
+    torch.testing.assert_close(out["id"], trained["id"])  # TEBM untouched
+
+    _, again = net(prev_img, cur_img)  # hooks gone: as trained
+    torch.testing.assert_close(again["hm"], trained["hm"])
+    torch.testing.assert_close(again["id"], trained["id"])
+
+
+def test_no_temporal_pairs_every_frame_with_itself(net):
+    rng = np.random.default_rng(2)
+    a, b = (rng.integers(0, 255, (64, 96, 3), dtype=np.uint8) for _ in range(2))
+    net.reset()
+    net.step(a)
+    streamed = net.step(b)  # b after a
+    net.reset()
+    alone = net.step(b)  # b as a first frame: its own previous frame
+    with probe.intervention(net, "no temporal") as target:
+        target.reset()
+        target.step(a)
+        selfpaired = target.step(b)
+    np.testing.assert_array_equal(selfpaired.scores, alone.scores)
+    np.testing.assert_array_equal(selfpaired.embeddings, alone.embeddings)
+    assert not np.array_equal(streamed.embeddings, alone.embeddings)
+
+
+@torch.no_grad()
+def test_recorder_reads_the_heads(net):
+    rng = np.random.default_rng(3)
+    frames = [rng.integers(0, 255, (64, 96, 3), dtype=np.uint8) for _ in range(3)]
+    net.reset()
+    with probe.HeadRecorder(net, 0.1) as rec:
+        for f in frames:
+            net.step(f)
+    stats = rec.summary()
+    assert len(rec.rows["tebm_w_s"]) == 3 and len(rec.rows["tdrm_mhat_effect"]) == 3
+    # the descriptor the recorder saw is the module's: W(aggregate) of the last frame
+    assert stats["tebm_ws_abs"] > 0 and 0 < stats["tdrm_mhat_effect"]
+    # the training-time normalisation is BatchNorm's own on consecutive frames as a batch of 2
+    bn = copy.deepcopy(net.tebm.W[1]).train().double()
+    x = torch.stack(rec.rows["tebm_x"])  # (3, D)
+    z = [
+        (bn(x[i : i + 2, :, None, None]) - bn.bias[:, None, None]) / bn.weight[:, None, None]
+        for i in range(2)
+    ]
+    assert stats["tebm_z_train_abs"] == pytest.approx(float(torch.stack(z).abs().mean()), rel=1e-6)
+    # ... which is +-1 wherever the two differ by much more than sqrt(eps)
+    far = torch.stack([x[0], x[0] + 1.0])[:, :, None, None]
+    out = (bn(far) - bn.bias[:, None, None]) / bn.weight[:, None, None]
+    torch.testing.assert_close(out.abs(), torch.ones_like(out), atol=1e-4, rtol=0)
+    assert 0 <= stats["tdrm_channel_saturated"] <= 1 and 0 <= stats["tdrm_picks_above"] <= 128
+    # hooks removed on exit
+    net.step(frames[0])
+    assert len(rec.rows["tebm_w_s"]) == 3
