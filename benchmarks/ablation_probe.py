@@ -128,9 +128,12 @@ class HeadRecorder:
         self.threshold = score_threshold
         self.rows: dict[str, list] = {}
         self._w_s = None
+        self._quiet = False
         self._handles = []
 
     def _add(self, key: str, value) -> None:
+        if self._quiet:
+            return
         self.rows.setdefault(key, []).append(value)
 
     def __enter__(self) -> HeadRecorder:
@@ -156,12 +159,27 @@ class HeadRecorder:
         self._add("tebm_x", out.detach().reshape(-1).double().cpu())  # (D,) descriptor input
 
     def _tebm_descriptor(self, module, args, out) -> None:
+        if self._quiet:
+            return
         self._w_s = out.detach()
         self._add("tebm_w_s", out.detach().reshape(-1).double().cpu())  # (D,)
 
     def _tebm_out(self, module, args, out) -> None:
-        cur = args[1]
+        import torch
+
+        prev, cur = args
         self._add("tebm_boost", float((cur * self._w_s).norm() / cur.norm().clamp_min(1e-12)))
+        # how far the embeddings move (cosine distance per map position, as the tracker compares
+        # L2-normalised embeddings) without the descriptor, and with frame t as its own t-1
+        self._quiet = True  # the alternatives' own W calls are not recorded
+        try:
+            with torch.inference_mode():
+                no_descriptor = module.psi(cur)
+                self_paired = module.forward(cur, cur)
+        finally:
+            self._quiet = False
+        self._add("tebm_descriptor_cos", _cosine_distance(out, no_descriptor))
+        self._add("tebm_temporal_cos", _cosine_distance(out, self_paired))
 
     # -- TDRM
     def _tdrm_picks(self, module, args) -> None:
@@ -198,7 +216,14 @@ class HeadRecorder:
         import torch
 
         out: dict[str, float] = {}
-        for key in ("tebm_boost", "tdrm_picks_above", "tdrm_pick_score", "tdrm_mhat_effect"):
+        for key in (
+            "tebm_boost",
+            "tebm_descriptor_cos",
+            "tebm_temporal_cos",
+            "tdrm_picks_above",
+            "tdrm_pick_score",
+            "tdrm_mhat_effect",
+        ):
             if key in self.rows:
                 out[key] = statistics.fmean(self.rows[key])
         for which in ("channel", "spatial"):
@@ -225,6 +250,13 @@ class HeadRecorder:
                     z_train = half / torch.sqrt(half * half + norm.eps)
                     out["tebm_z_train_abs"] = float(z_train.abs().mean())
         return out
+
+
+def _cosine_distance(a, b) -> float:
+    """Mean over map positions of 1 - cos(a, b) over the channels of (B, D, H, W) maps."""
+    from torch.nn import functional as F
+
+    return float((1 - F.cosine_similarity(a, b, dim=1)).mean())
 
 
 def probe_run(ckpt: Path, tests: dict[str, Path], hota: bool, log=sys.stderr) -> dict:
@@ -268,6 +300,8 @@ STAT_ROWS = (
     ("tebm_ws_frame_sd", "TEBM W_s sd over frames (mean over channels)"),
     ("tebm_ws_channel_sd", "TEBM W_s sd over channels"),
     ("tebm_boost", "TEBM boost ||ID_t W_s|| / ||ID_t||"),
+    ("tebm_descriptor_cos", "TEBM embedding 1 - cos to descriptor off"),
+    ("tebm_temporal_cos", "TEBM embedding 1 - cos to no temporal"),
     ("tebm_z_infer_abs", "TEBM BN mean |z|, inference (running stats)"),
     ("tebm_z_train_abs", "TEBM BN mean |z|, training batch of 2"),
     ("tebm_gamma_abs", "TEBM BN mean |gamma|"),
@@ -326,7 +360,7 @@ def report(docs: list[dict]) -> str:
             cells = []
             for arm in arms:
                 values = [d["stats"].get(test, {}).get(key) for d in by_arm[arm].values()]
-                cells.append(ablation.mean_sd([v for v in values if v is not None]))
+                cells.append(_stat([v for v in values if v is not None]))
             if any(c != "-" for c in cells):
                 stat_rows.append([label, *cells])
         if stat_rows:
@@ -334,6 +368,16 @@ def report(docs: list[dict]) -> str:
                 table(["as trained", *arms], stat_rows, f"## {test}: what the heads compute")
             )
     return "\n".join(lines)
+
+
+def _stat(values: list[float]) -> str:
+    """Mean (± sd over seeds) to 3 significant digits: the statistics span orders of magnitude."""
+    if not values:
+        return "-"
+    m = statistics.fmean(values)
+    if len(values) < 2:
+        return f"{m:.3g}"
+    return f"{m:.3g} ± {statistics.stdev(values):.2g}"
 
 
 def load_probes(folder: Path) -> list[dict]:

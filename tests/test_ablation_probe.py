@@ -34,7 +34,8 @@ def net():
 
 def _frames():
     g = torch.Generator().manual_seed(1)
-    return torch.rand(1, 3, 64, 96, generator=g), torch.rand(1, 3, 64, 96, generator=g)
+    # two unlike frames (a dark one, then a bright one), so frame t-1 matters
+    return 0.2 * torch.rand(1, 3, 64, 96, generator=g), torch.rand(1, 3, 64, 96, generator=g)
 
 
 def test_interventions_apply_to_the_heads_present(net):
@@ -126,3 +127,22 @@ def test_recorder_reads_the_heads(net):
     # hooks removed on exit
     net.step(frames[0])
     assert len(rec.rows["tebm_w_s"]) == 3
+
+
+@torch.no_grad()
+def test_recorder_embedding_distances_are_the_interventions(net):
+    """The recorded 1 - cos to 'descriptor off' / 'no temporal' are those of the two
+    interventions' own ReID maps (and recording them adds no rows of their own)."""
+    prev_img, cur_img = _frames()
+    fm, fm_prev = net.backbone(cur_img), net.backbone(prev_img)
+    prev = net.previous_outputs(fm_prev)
+    with probe.HeadRecorder(net, 0.1) as rec:
+        _, trained = net(prev_img, cur_img)
+    assert len(rec.rows["tebm_w_s"]) == 1
+    cur = net.reid(fm)
+    expect = probe._cosine_distance(trained["id"], net.tebm.psi(cur))
+    assert rec.rows["tebm_descriptor_cos"] == [pytest.approx(expect, rel=1e-3)]
+    expect = probe._cosine_distance(trained["id"], net.tebm(cur, cur))
+    assert rec.rows["tebm_temporal_cos"] == [pytest.approx(expect, rel=1e-3)]
+    assert rec.rows["tebm_descriptor_cos"][0] > 1e-3 and rec.rows["tebm_temporal_cos"][0] > 1e-6
+    assert prev["id"].shape == cur.shape
