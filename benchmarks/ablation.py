@@ -73,6 +73,7 @@ ARMS = {
 }
 BASELINE = "fairmot"
 METRICS = ("MOTA", "IDF1", "HOTA", "IDSW")
+DIAGNOSTICS = ("DetA", "AssA", "Recall", "Precision")  # where a MOTA / IDF1 change comes from
 
 
 @dataclass(frozen=True)
@@ -405,38 +406,15 @@ def report(docs: list[dict], arms: list[str]) -> str:
     ]
     for test in tests:
         described = next(d["tests"][test]["set"] for d in docs if test in d["tests"])
-        rows = []
-        for arm in arms:
-            runs = by_arm[arm]
-            rows.append(
-                [arm, len(runs)]
-                + [mean_sd([_metric(d, test, m) for d in runs.values()]) for m in METRICS]
-            )
-        lines.append(table(["arm", "seeds", *METRICS], rows, f"## {test} ({described}): mean ± sd"))
-        if BASELINE in by_arm:
-            rows = []
-            for arm in arms:
-                if arm == BASELINE:
-                    continue
-                rows.append(
-                    [arm]
-                    + [
-                        paired(
-                            {s: _metric(d, test, m) for s, d in by_arm[BASELINE].items()},
-                            {s: _metric(d, test, m) for s, d in by_arm[arm].items()},
-                        )
-                        for m in METRICS
-                    ]
-                )
-            if rows:
-                lines.append(
-                    table(
-                        ["arm", *(f"Δ{m}" for m in METRICS)],
-                        rows,
-                        f"## {test}: paired difference to {BASELINE} (mean [95 % CI], seeds "
-                        "paired)",
-                    )
-                )
+        lines += _arm_tables(by_arm, arms, test, METRICS, f"{test} ({described})", test)
+        lines += _arm_tables(
+            by_arm,
+            arms,
+            test,
+            DIAGNOSTICS,
+            f"{test}, detection vs association",
+            f"{test}, DetA / AssA",
+        )
         classes = list(
             dict.fromkeys(
                 c for d in docs if test in d["tests"] for c in d["tests"][test]["per_class"]
@@ -455,6 +433,45 @@ def report(docs: list[dict], arms: list[str]) -> str:
                 table(["arm", *classes], rows, f"## {test}: per class IDF1 / MOTA (means)")
             )
     return "\n".join(lines)
+
+
+def _arm_tables(by_arm, arms, test: str, metrics, title: str, paired_title: str) -> list[str]:
+    """Mean ± sd of ``metrics`` per arm (``## <title>: mean ± sd``), then each arm's paired
+    difference to the baseline (``## <paired_title>: paired difference to ...``)."""
+    rows = []
+    for arm in arms:
+        runs = by_arm[arm]
+        rows.append(
+            [arm, len(runs)]
+            + [mean_sd([_metric(d, test, m) for d in runs.values()]) for m in metrics]
+        )
+    out = [table(["arm", "seeds", *metrics], rows, f"## {title}: mean ± sd")]
+    if BASELINE not in by_arm:
+        return out
+    rows = []
+    for arm in arms:
+        if arm == BASELINE:
+            continue
+        rows.append(
+            [arm]
+            + [
+                paired(
+                    {s: _metric(d, test, m) for s, d in by_arm[BASELINE].items()},
+                    {s: _metric(d, test, m) for s, d in by_arm[arm].items()},
+                )
+                for m in metrics
+            ]
+        )
+    if rows:
+        out.append(
+            table(
+                ["arm", *(f"Δ{m}" for m in metrics)],
+                rows,
+                f"## {paired_title}: paired difference to {BASELINE} (mean [95 % CI], seeds "
+                "paired)",
+            )
+        )
+    return out
 
 
 def _mean(values: list[float | None]) -> str:

@@ -1,10 +1,10 @@
 """Why does a temporal head help or not? Inference-time interventions on the ablation's
 trained checkpoints, and what the heads compute on the unseen test sets.
 
-For every trained run of ``benchmarks/ablation.py`` that has a TEBM or a TDRM (arms ``tebm``,
-``tdrm``, ``stcmot``), the run's ``last.ckpt`` tracks the fixed test sets once as trained and
-once under each intervention that removes one part of the temporal machinery, all else equal
-(same weights, same tracker, same frames):
+For every trained run of ``benchmarks/ablation.py``, the run's ``last.ckpt`` tracks the fixed
+test sets once as trained and, for the arms with a TEBM or a TDRM, once under each intervention
+that removes one part of the temporal machinery, all else equal (same weights, same tracker,
+same frames):
 
     no temporal      every frame is its own previous frame (TEBM and TDRM see no frame t-1,
                      as on the first frame of a video)
@@ -13,6 +13,10 @@ once under each intervention that removes one part of the temporal machinery, al
                      (TDRM only)
     tdrm bypassed    the plain heatmap of FM_t (the head frame t-1 uses) instead of TDRM's
                      refinement (TDRM only)
+
+Besides the tracking scores, every pass measures the embeddings themselves, free of detection
+errors: ``ReID-NN`` is the share of ground-truth objects (seen in two consecutive frames) whose
+nearest previous-frame object by cosine, embeddings read at the GT box centres, is itself.
 
 The paired difference (intervention - as trained, same checkpoint) says how much the trained
 network relies on that part; over the seeds it gets a mean and a 95 % t interval like the
@@ -58,22 +62,25 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import ablation  # noqa: E402
 from _common import conditions, cpu_model, table  # noqa: E402
 
-TEMPORAL_ARMS = ("tebm", "tdrm", "stcmot")
+PROBED_ARMS = ("fairmot", "tebm", "tdrm", "stcmot")  # fairmot: as trained only (ReID-NN)
 SCORES = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "Recall", "Precision")
-DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW")
+DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "ReID-NN")
 SATURATED_LOGIT = math.log(99.0)  # |logit| above this: sigmoid < 0.01 or > 0.99
 
 
+INTERVENTIONS = ("as trained", "no temporal", "descriptor off", "correlation off", "tdrm bypassed")
+
+
 def interventions_of(net) -> list[str]:
-    """The interventions that apply to ``net`` (``as trained`` first)."""
-    names = ["as trained"]
-    if net.tebm is not None or net.tdrm is not None:
-        names.append("no temporal")
-    if net.tebm is not None:
-        names.append("descriptor off")
-    if net.tdrm is not None:
-        names += ["correlation off", "tdrm bypassed"]
-    return names
+    """The interventions that apply to ``net``, in :data:`INTERVENTIONS` order."""
+    applies = {
+        "as trained": True,
+        "no temporal": net.tebm is not None or net.tdrm is not None,
+        "descriptor off": net.tebm is not None,
+        "correlation off": net.tdrm is not None,
+        "tdrm bypassed": net.tdrm is not None,
+    }
+    return [name for name in INTERVENTIONS if applies[name]]
 
 
 class SelfPaired:
@@ -192,7 +199,9 @@ class HeadRecorder:
 
     def _gate(self, which: str):
         def hook(module, args, out) -> None:
-            self._add(f"tdrm_{which}_saturated", float((out.abs() > SATURATED_LOGIT).float().mean()))
+            self._add(
+                f"tdrm_{which}_saturated", float((out.abs() > SATURATED_LOGIT).float().mean())
+            )
 
         return hook
 
@@ -259,12 +268,74 @@ def _cosine_distance(a, b) -> float:
     return float((1 - F.cosine_similarity(a, b, dim=1)).mean())
 
 
+class ReidProbe:
+    """A streaming network that also scores its ReID map on one sequence's ground truth.
+
+    At every frame it samples the embedding map the decode reads (TEBM's output, else the ReID
+    head's) at each GT box centre and asks, for every object also present in the previous
+    frame, whether its nearest previous-frame object (cosine) is itself: the frame-to-frame
+    re-identification the tracker's appearance cost relies on, free of detection errors.
+    """
+
+    def __init__(self, target, net, seq) -> None:
+        self.target, self.net, self.seq = target, net, seq
+        self.hits = self.total = 0
+        self._map = None
+        self._prev = None  # (ids, embeddings) of the previous frame
+        self._frame = 0
+
+    def reset(self) -> None:
+        self.target.reset()
+        self._prev, self._frame = None, 0
+
+    def _capture(self, module, args, out) -> None:
+        self._map = out
+
+    def step(self, image):
+        import numpy as np
+        import torch
+        from torch.nn import functional as F
+
+        from stcmot.data.letterbox import letterbox_matrix
+
+        module = self.net.tebm if self.net.tebm is not None else self.net.reid
+        handle = module.register_forward_hook(self._capture)
+        try:
+            dets = self.target.step(image)
+        finally:
+            handle.remove()
+        self._frame += 1
+        ann = self.seq.annotations
+        rows = ann.frame == self._frame
+        ids, boxes = ann.track_id[rows], ann.boxes[rows].astype(np.float64)
+        idmap = self._map[0]  # (D, h, w)
+        h, w = image.shape[:2]
+        in_h, in_w = self.net.input_size
+        m = letterbox_matrix((w, h), (in_w, in_h))
+        cx = (boxes[:, 0] + boxes[:, 2] / 2) * m[0, 0] + m[0, 2]
+        cy = (boxes[:, 1] + boxes[:, 3] / 2) * m[1, 1] + m[1, 2]
+        ix = np.clip((cx * idmap.shape[2] / in_w).astype(np.int64), 0, idmap.shape[2] - 1)
+        iy = np.clip((cy * idmap.shape[1] / in_h).astype(np.int64), 0, idmap.shape[1] - 1)
+        emb = F.normalize(idmap[:, torch.from_numpy(iy), torch.from_numpy(ix)].T.float(), dim=1)
+        if self._prev is not None and len(ids) and len(self._prev[0]) > 1:
+            prev_ids, prev_emb = self._prev
+            nearest = (emb @ prev_emb.T).argmax(dim=1).numpy()  # (n,)
+            both = np.isin(ids, prev_ids)  # objects seen in both frames
+            self.hits += int((prev_ids[nearest] == ids)[both].sum())
+            self.total += int(both.sum())
+        self._prev = (ids, emb)
+        return dets
+
+
 def probe_run(ckpt: Path, tests: dict[str, Path], hota: bool, log=sys.stderr) -> dict:
     """Track every test set with ``ckpt`` under each intervention; returns scores and stats."""
     from omegaconf import OmegaConf
 
+    from stcmot.data import load_sequences
+    from stcmot.data.sources import Source
+    from stcmot.eval import evaluate
     from stcmot.models import load_model
-    from stcmot.track import categories_of, track_and_evaluate, tracking_recipe
+    from stcmot.track import build_tracker, categories_of, track_source, tracking_recipe
 
     net = load_model(ckpt)
     cfg = OmegaConf.to_container(tracking_recipe(net), resolve=True)
@@ -274,19 +345,30 @@ def probe_run(ckpt: Path, tests: dict[str, Path], hota: bool, log=sys.stderr) ->
         scores = {}
         for test, gt in tests.items():
             start = time.perf_counter()
+            seqs = load_sequences(gt)
+            tracker = build_tracker(cfg["tracker"])
+            results, hits, total = {}, 0, 0
             with intervention(net, name) as target:
                 recorder = HeadRecorder(net, net.score_threshold) if name == "as trained" else None
                 with recorder or contextlib.nullcontext():
-                    result = track_and_evaluate(
-                        target, gt, cfg["tracker"], "visdrone", categories=categories, hota=hota
-                    )
+                    for seq in seqs:
+                        reid = ReidProbe(target, net, seq)
+                        src = Source(seq.name, seq.num_frames, seq.read_frame, path=Path(gt))
+                        res = track_source(
+                            src, tracker, reid, categories=categories, progress=False
+                        )
+                        results[seq.name] = res.as_results()
+                        hits, total = hits + reid.hits, total + reid.total
+            result = evaluate(gt, results, "visdrone", sequences=[s.name for s in seqs], hota=hota)
             overall = result.overall.to_dict()
             scores[test] = {k: overall[k] for k in SCORES if k in overall}
+            scores[test]["ReID-NN"] = 100.0 * hits / max(total, 1)
             if recorder is not None:
                 doc["stats"][test] = recorder.summary()
             print(
                 f"#   {name:16s} {test:10s} MOTA {overall['MOTA']:5.1f} IDF1 "
-                f"{overall['IDF1']:5.1f} ({time.perf_counter() - start:.0f} s)",
+                f"{overall['IDF1']:5.1f} ReID-NN {scores[test]['ReID-NN']:5.1f} "
+                f"({time.perf_counter() - start:.0f} s)",
                 file=log,
                 flush=True,
             )
@@ -320,7 +402,7 @@ def report(docs: list[dict]) -> str:
     by_arm: dict[str, dict[int, dict]] = {}
     for d in docs:
         by_arm.setdefault(d["arm"], {})[d["seed"]] = d
-    arms = [a for a in TEMPORAL_ARMS if a in by_arm]
+    arms = [a for a in PROBED_ARMS if a in by_arm]
     tests = list(dict.fromkeys(t for d in docs for t in d["tests"]))
     commits = sorted({d["commit"][:10] + ("+dirty" if d.get("dirty") else "") for d in docs})
     lines = [f"# probe code commit(s): {', '.join(commits)}"]
@@ -328,10 +410,10 @@ def report(docs: list[dict]) -> str:
         rows = []
         for arm in arms:
             runs = by_arm[arm]
-            names = list(dict.fromkeys(n for d in runs.values() for n in d["interventions"]))
-            base = {
-                s: d["interventions"]["as trained"].get(test, {}) for s, d in runs.items()
-            }
+            names = [
+                n for n in INTERVENTIONS if any(n in d["interventions"] for d in runs.values())
+            ]
+            base = {s: d["interventions"]["as trained"].get(test, {}) for s, d in runs.items()}
             for name in names:
                 other = {s: d["interventions"].get(name, {}).get(test, {}) for s, d in runs.items()}
                 if name == "as trained":
@@ -388,14 +470,14 @@ def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
         epilog="Interventions: no temporal, descriptor off (TEBM), correlation off and tdrm "
-        "bypassed (TDRM). Arms: " + ", ".join(TEMPORAL_ARMS) + ".",
+        "bypassed (TDRM). Arms: " + ", ".join(PROBED_ARMS) + ".",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument(
         "--arms",
-        type=lambda t: [a for a in ablation._names(t) if a in TEMPORAL_ARMS],
-        default=list(TEMPORAL_ARMS),
-        help="comma-separated (tebm,tdrm,stcmot; fairmot has nothing to probe)",
+        type=ablation._names,
+        default=list(PROBED_ARMS),
+        help="comma-separated (all four; fairmot: as trained only)",
     )
     p.add_argument("--seeds", type=ablation._seeds, default=[1, 2, 3], help="seeds (1,2,3)")
     p.add_argument(

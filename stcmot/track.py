@@ -246,9 +246,7 @@ def run_tracking(
     return done
 
 
-def track_and_evaluate(
-    net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None, hota: bool = False
-):
+def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None):
     """Track a data set with a network and score it, in memory (no result files); returns the
     evaluator's ``EvalResult``, the numbers ``stcmot track`` then ``stcmot eval`` give.
 
@@ -259,7 +257,6 @@ def track_and_evaluate(
         protocol: the evaluation protocol (``visdrone``, ``uavdt``, ``mot``, ``motmetrics``).
         categories: class index -> data set category (:func:`categories_of`).
         sequences: only these sequences (all when None).
-        hota: also HOTA / DetA / AssA (TrackEval, not official).
     """
     from stcmot.data import load_sequences
     from stcmot.eval import evaluate
@@ -271,7 +268,7 @@ def track_and_evaluate(
         src = Source(seq.name, seq.num_frames, seq.read_frame, path=Path(gt_root))
         res = track_source(src, tracker, net, categories=categories, progress=False)
         results[seq.name] = res.as_results()
-    return evaluate(gt_root, results, protocol, sequences=[s.name for s in seqs], hota=hota)
+    return evaluate(gt_root, results, protocol, sequences=[s.name for s in seqs])
 
 
 # -- the tracking policy (what ``stcmot track`` runs) ------------------------------------------

@@ -67,7 +67,9 @@ def test_each_intervention_removes_its_part_and_only_while_active(net):
     with probe.intervention(net, "correlation off"):
         _, out = net(prev_img, cur_img)
     boosted = net.tebm(prev["id"], net.reid(fm))
-    m_hat = net.tdrm.conv(net.tdrm.SAAN(net.tdrm.pick_and_correlate(prev["hm"], prev["id"], boosted)))
+    m_hat = net.tdrm.conv(
+        net.tdrm.SAAN(net.tdrm.pick_and_correlate(prev["hm"], prev["id"], boosted))
+    )
     fused = torch.cat((torch.zeros_like(m_hat), fm), dim=1)  # official order [M-hat, FM_t]
     torch.testing.assert_close(out["hm"], net.det.heatmap(net.tdrm.psi(fused)))
     assert not torch.allclose(out["hm"], trained["hm"])
@@ -146,3 +148,55 @@ def test_recorder_embedding_distances_are_the_interventions(net):
     assert rec.rows["tebm_temporal_cos"] == [pytest.approx(expect, rel=1e-3)]
     assert rec.rows["tebm_descriptor_cos"][0] > 1e-3 and rec.rows["tebm_temporal_cos"][0] > 1e-6
     assert prev["id"].shape == cur.shape
+
+
+def test_reid_probe_scores_nearest_neighbours_on_ground_truth(tmp_path):
+    """ReID-NN on a real synthetic sequence: it counts every object present in two consecutive
+    frames once, and an embedding map that is the same vector everywhere (which cannot tell
+    objects apart) scores exactly the share of queries whose nearest pick, the first object of
+    the previous frame, happens to be themselves."""
+    from stcmot.data import load_sequences
+    from stcmot.synth import SynthConfig, ensure_synthesized
+
+    root = tmp_path / "seq"
+    ensure_synthesized(root, SynthConfig(sequences=1, frames=4, size=(192, 128), seed=5))
+    seq = load_sequences(root)[0]
+    torch.manual_seed(0)
+    net = build_model(load_recipe("synthetic-fairmot", TINY)).eval()
+    probe_ = probe.ReidProbe(net, net, seq)
+    probe_.reset()
+    for f in range(1, seq.num_frames + 1):
+        dets = probe_.step(seq.read_frame(f))
+        assert dets.boxes.shape[1] == 4  # the detections pass through unchanged
+    # every object of frames 2..4 that was in the frame before is counted once
+    ann = seq.annotations
+    expect = sum(
+        int(np.isin(ann.track_id[ann.frame == f], ann.track_id[ann.frame == f - 1]).sum())
+        for f in range(2, seq.num_frames + 1)
+        if (ann.frame == f - 1).sum() > 1
+    )
+    assert probe_.total == expect > 0 and 0 <= probe_.hits <= probe_.total
+
+    # a constant embedding map: argmax picks the first previous object for every query
+    class Constant(torch.nn.Module):
+        def forward(self, fm):
+            return torch.ones(fm.shape[0], 128, *fm.shape[2:])
+
+    net.reid = Constant()
+    const = probe.ReidProbe(net, net, seq)
+    const.reset()
+    for f in range(1, seq.num_frames + 1):
+        const.step(seq.read_frame(f))
+    first = sum(
+        int(
+            (
+                ann.track_id[ann.frame == f - 1][0]
+                == ann.track_id[ann.frame == f][
+                    np.isin(ann.track_id[ann.frame == f], ann.track_id[ann.frame == f - 1])
+                ]
+            ).sum()
+        )
+        for f in range(2, seq.num_frames + 1)
+        if (ann.frame == f - 1).sum() > 1
+    )
+    assert const.total == expect and const.hits == first < expect

@@ -73,6 +73,7 @@ def rows(out: str, title: str) -> list[list[str]]:
         "trackers.py",
         "train_step.py",
         "ablation.py",
+        "ablation_probe.py",
         "trackers_on_network.py",
     ],
 )
@@ -332,22 +333,28 @@ def test_ablation_tiny(tmp_path):
     run, prints mean ± sd and paired intervals; a second call skips what is scored, and a run
     whose score and fit marker are gone is resumed from its last.ckpt (fit --resume)."""
     runs, scores = tmp_path / "runs", tmp_path / "scores"
-    args = ["--schedule", "tiny", "--arms", "fairmot,tebm", "--seeds", "1,2"]
+    args = ["--schedule", "tiny", "--arms", "fairmot,stcmot", "--seeds", "1,2"]
     args += ["--runs", str(runs), "--results", str(scores)]
     out = run("ablation.py", *args, timeout=600)
     written = sorted(p.name for p in (scores / "tiny").glob("*.json"))
-    assert written == [f"{a}-seed{s}.json" for a in ("fairmot", "tebm") for s in (1, 2)]
+    assert written == [f"{a}-seed{s}.json" for a in ("fairmot", "stcmot") for s in (1, 2)]
     import json
 
-    doc = json.loads((scores / "tiny" / "tebm-seed2.json").read_text())
-    assert doc["arm"] == "tebm" and doc["seed"] == 2 and doc["precision"] == "32-true"
+    doc = json.loads((scores / "tiny" / "stcmot-seed2.json").read_text())
+    assert doc["arm"] == "stcmot" and doc["seed"] == 2 and doc["precision"] == "32-true"
     assert set(doc["tests"]) == {"8-scene", "night"} and len(doc["commit"]) == 40
     assert doc["tests"]["8-scene"]["overall"]["GT"] > 0
     title = "## 8-scene (seed 78, 2 x 3 frames): mean ± sd"
     assert columns(out, title) == ["arm", "seeds", "MOTA", "IDF1", "HOTA", "IDSW"]
-    assert [r[:2] for r in rows(out, title)] == [["fairmot", "2"], ["tebm", "2"]]
+    assert [r[:2] for r in rows(out, title)] == [["fairmot", "2"], ["stcmot", "2"]]
     paired = rows(out, "## 8-scene: paired difference to fairmot")
-    assert [r[0] for r in paired] == ["tebm"] and all("[" in c for c in paired[0][1:])
+    assert [r[0] for r in paired] == ["stcmot"] and all("[" in c for c in paired[0][1:])
+    assert columns(out, "## 8-scene, detection vs association: mean ± sd")[2:] == [
+        "DetA",
+        "AssA",
+        "Recall",
+        "Precision",
+    ]
     # the seed of each run reached the training: the two fairmot seeds' weights differ
     import torch
 
@@ -368,3 +375,39 @@ def test_ablation_tiny(tmp_path):
     resumed = run("ablation.py", *args, timeout=300)
     assert "fit --resume" in resumed and resumed.count("skipped") == 3
     assert json.loads((scores / "tiny" / "fairmot-seed2.json").read_text())["resumed"] is True
+
+    # the probe: each run's checkpoint as trained (the same scores as the study's CLI track +
+    # eval, here in memory) and under each intervention of its heads
+    probe_args = ["--schedule", "tiny", "--runs", str(runs), "--results", str(scores)]
+    out = run("ablation_probe.py", *probe_args, "--seeds", "1", "--tests", "8-scene", timeout=300)
+    full = json.loads((scores / "tiny" / "probe" / "stcmot-seed1.json").read_text())
+    assert set(full["interventions"]) == {
+        "as trained",
+        "no temporal",
+        "descriptor off",
+        "correlation off",
+        "tdrm bypassed",
+    }
+    fair = json.loads((scores / "tiny" / "probe" / "fairmot-seed1.json").read_text())
+    assert list(fair["interventions"]) == ["as trained"]
+    for arm, probed in (("stcmot", full), ("fairmot", fair)):
+        study = json.loads((scores / "tiny" / f"{arm}-seed1.json").read_text())
+        cli = study["tests"]["8-scene"]["overall"]
+        mem = probed["interventions"]["as trained"]["8-scene"]
+        assert {k: mem[k] for k in ("MOTA", "IDF1", "IDSW")} == {
+            k: cli[k] for k in ("MOTA", "IDF1", "IDSW")
+        }
+        assert 0 <= mem["ReID-NN"] <= 100
+    assert set(full["stats"]["8-scene"]) >= {"tebm_ws_abs", "tebm_z_train_abs", "tdrm_mhat_effect"}
+    body = rows(out, "## 8-scene: as trained")
+    assert [(r[0], r[2]) for r in body] == [("fairmot", "as trained")] + [
+        ("stcmot", name)
+        for name in (
+            "as trained",
+            "no temporal",
+            "descriptor off",
+            "correlation off",
+            "tdrm bypassed",
+        )
+    ]
+    assert "## 8-scene: what the heads compute" in out
