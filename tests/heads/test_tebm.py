@@ -217,3 +217,18 @@ def test_max_pool3x3_equals_the_pooling_layer_with_gradients():
     g = torch.randn_like(a)
     a.backward(g), b.backward(g)
     assert torch.allclose(x.grad, y.grad)
+
+
+def test_official_psi_cancels_a_common_scale_of_the_boost() -> None:
+    """Official psi begins with a 1x1 conv and an affine-free InstanceNorm: a positive scale
+    shared by every channel of ID_t * (1 + W_s) is normalised away, so only the descriptor's
+    pattern across channels can move the embeddings (docs/ablation.md). The paper's psi
+    (BatchNorm with running statistics in eval) keeps the scale."""
+    _, cur = _maps(seed=9, scale=1.0)
+    for variant, invariant in (("official", True), ("paper", False)):
+        tebm = TEBM(variant=variant).eval()
+        with torch.no_grad():
+            if variant == "paper":
+                tebm.c_attention[1].running_var.fill_(0.5)
+            one, scaled = tebm.psi(cur), tebm.psi(cur * 1.7)
+        assert torch.allclose(one, scaled, atol=1e-4) is invariant, variant
