@@ -403,7 +403,11 @@ def report(docs: list[dict]) -> str:
     for d in docs:
         by_arm.setdefault(d["arm"], {})[d["seed"]] = d
     arms = [a for a in PROBED_ARMS if a in by_arm]
-    tests = list(dict.fromkeys(t for d in docs for t in d["tests"]))
+    known = [t.name for t in ablation.STANDARD_TESTS]
+    tests = sorted(
+        dict.fromkeys(t for d in docs for t in d["tests"]),
+        key=lambda t: known.index(t) if t in known else len(known),
+    )
     commits = sorted({d["commit"][:10] + ("+dirty" if d.get("dirty") else "") for d in docs})
     lines = [f"# probe code commit(s): {', '.join(commits)}"]
     for test in tests:
