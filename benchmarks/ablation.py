@@ -9,6 +9,10 @@ change):
     tdrm     synthetic-tdrm      + TDRM             (row 3)
     stcmot   synthetic           + TEBM + TDRM      (row 4, the README's main job)
 
+and one control arm, run only when asked (``--arms tebm-paper``):
+
+    tebm-paper  synthetic-tebm-paper  + TEBM, its ``paper`` variant (LayerNorm descriptor)
+
 For every arm and seed (the recipe's ``seed``: weight init, augmentation and pair sampling; the
 training data, the test sets and everything else are fixed) it runs real ``stcmot`` commands:
 
@@ -70,7 +74,9 @@ ARMS = {
     "tebm": "synthetic-tebm",
     "tdrm": "synthetic-tdrm",
     "stcmot": "synthetic",
+    "tebm-paper": "synthetic-tebm-paper",  # a control, not a Table II row: run with --arms
 }
+TABLE_II = ("fairmot", "tebm", "tdrm", "stcmot")  # the study's arms by default
 BASELINE = "fairmot"
 METRICS = ("MOTA", "IDF1", "HOTA", "IDSW")
 DIAGNOSTICS = ("DetA", "AssA", "Recall", "Precision")  # where a MOTA / IDF1 change comes from
@@ -506,7 +512,12 @@ def parse_args(argv=None) -> argparse.Namespace:
         "main (the synthetic recipe's 12 epochs, fp32), tiny (the test suite's smoke setting).",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("--arms", type=_names, default=list(ARMS), help="comma-separated (all four)")
+    p.add_argument(
+        "--arms",
+        type=_names,
+        default=None,
+        help="comma-separated (the four Table II arms; the report: every scored arm)",
+    )
     p.add_argument("--seeds", type=_seeds, default=[1, 2, 3], help="training seeds (1,2,3)")
     p.add_argument("--schedule", choices=SCHEDULES, default="main", help="training length (main)")
     p.add_argument(
@@ -532,10 +543,13 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
     schedule = SCHEDULES[args.schedule]
     if not args.report:
+        if args.arms is None:
+            args.arms = list(TABLE_II)
         run_study(args, schedule)
-    docs = [d for d in load_scores(args.results / args.schedule) if d["arm"] in args.arms]
+    arms = args.arms or list(ARMS)
+    docs = [d for d in load_scores(args.results / args.schedule) if d["arm"] in arms]
     print(conditions())
-    print(report(docs, args.arms))
+    print(report(docs, arms))
     return 0
 
 

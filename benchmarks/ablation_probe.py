@@ -62,7 +62,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import ablation  # noqa: E402
 from _common import conditions, cpu_model, table  # noqa: E402
 
-PROBED_ARMS = ("fairmot", "tebm", "tdrm", "stcmot")  # fairmot: as trained only (ReID-NN)
+PROBED_ARMS = tuple(ablation.ARMS)  # fairmot: as trained only (ReID-NN)
 SCORES = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "Recall", "Precision")
 DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "ReID-NN")
 SATURATED_LOGIT = math.log(99.0)  # |logit| above this: sigmoid < 0.01 or > 0.99
@@ -481,7 +481,7 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--arms",
         type=ablation._names,
         default=list(PROBED_ARMS),
-        help="comma-separated (all four; fairmot: as trained only)",
+        help="comma-separated (every arm of ablation.py; fairmot: as trained only)",
     )
     p.add_argument("--seeds", type=ablation._seeds, default=[1, 2, 3], help="seeds (1,2,3)")
     p.add_argument(

@@ -82,17 +82,18 @@ def test_two_process_ddp_on_cpu(data, tmp_path):
     assert sys.executable
 
 
-SYNTHETIC_TABLE_II = {
+SYNTHETIC_ARMS = {  # the four Table II rows and the control arm
     "synthetic-fairmot": (False, False),
     "synthetic-tebm": (True, False),
     "synthetic-tdrm": (False, True),
     "synthetic": (True, True),
+    "synthetic-tebm-paper": (True, False),
 }
 
 
-@pytest.mark.parametrize("recipe", list(SYNTHETIC_TABLE_II))
+@pytest.mark.parametrize("recipe", list(SYNTHETIC_ARMS))
 def test_synthetic_arms_differ_only_in_the_temporal_heads(recipe):
-    """benchmarks/ablation.py's four arms: the same recipe but for model.heads.tebm/tdrm."""
+    """benchmarks/ablation.py's arms: the same recipe but for model.heads.tebm/tdrm."""
     from omegaconf import OmegaConf
 
     from stcmot import build_model
@@ -105,4 +106,6 @@ def test_synthetic_arms_differ_only_in_the_temporal_heads(recipe):
         cfg["model"]["heads"].pop("tdrm")
     assert arm == full
     net = build_model(load_recipe(recipe, ["model.backbone={name: tiny}", "model.head_conv=16"]))
-    assert (net.tebm is not None, net.tdrm is not None) == SYNTHETIC_TABLE_II[recipe]
+    assert (net.tebm is not None, net.tdrm is not None) == SYNTHETIC_ARMS[recipe]
+    if net.tebm is not None:
+        assert net.tebm.variant == ("paper" if recipe.endswith("-paper") else "official")
