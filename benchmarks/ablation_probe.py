@@ -198,10 +198,10 @@ class HeadRecorder:
         self._add("tdrm_pick_score", float(picks.scores.mean()))
 
     def _gate(self, which: str):
-        def hook(module, args, out) -> None:
-            self._add(
-                f"tdrm_{which}_saturated", float((out.abs() > SATURATED_LOGIT).float().mean())
-            )
+        def hook(module, args, out) -> None:  # out: the gate's logits, before the sigmoid
+            saturated = (out.abs() > SATURATED_LOGIT).float().mean()
+            self._add(f"tdrm_{which}_saturated", float(saturated))
+            self._add(f"tdrm_{which}_open", float(out.sigmoid().mean()))
 
         return hook
 
@@ -236,9 +236,9 @@ class HeadRecorder:
             if key in self.rows:
                 out[key] = statistics.fmean(self.rows[key])
         for which in ("channel", "spatial"):
-            key = f"tdrm_{which}_saturated"
-            if key in self.rows:
-                out[key] = statistics.fmean(self.rows[key])
+            for key in (f"tdrm_{which}_saturated", f"tdrm_{which}_open"):
+                if key in self.rows:
+                    out[key] = statistics.fmean(self.rows[key])
         if "tebm_w_s" in self.rows:
             w = torch.stack(self.rows["tebm_w_s"])  # (N, D)
             out["tebm_ws_abs"] = float(w.abs().mean())
@@ -391,7 +391,9 @@ STAT_ROWS = (
     ("tdrm_picks_above", "TDRM picks of K above the score threshold"),
     ("tdrm_pick_score", "TDRM mean pick score"),
     ("tdrm_channel_saturated", "TDRM channel gates saturated (share)"),
+    ("tdrm_channel_open", "TDRM channel gate mean (sigmoid)"),
     ("tdrm_spatial_saturated", "TDRM spatial gates saturated (share)"),
+    ("tdrm_spatial_open", "TDRM spatial gate mean (sigmoid)"),
     ("tdrm_mhat_effect", "TDRM ||psi([M-hat,FM]) - psi([0,FM])|| / ||psi||"),
 )
 
