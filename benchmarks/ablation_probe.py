@@ -152,6 +152,7 @@ class HeadRecorder:
         if net.tdrm is not None:
             self._handles.append(net.tdrm.register_forward_pre_hook(self._tdrm_picks))
             saan = net.tdrm.SAAN
+            self._handles.append(saan.register_forward_pre_hook(self._correlation))
             self._handles.append(saan.c_attention.register_forward_hook(self._gate("channel")))
             self._handles.append(saan.s_attention.register_forward_hook(self._gate("spatial")))
             self._handles.append(net.tdrm.c_attention.register_forward_pre_hook(self._tdrm_psi))
@@ -197,6 +198,11 @@ class HeadRecorder:
         self._add("tdrm_picks_above", float((picks.scores >= self.threshold).sum()))
         self._add("tdrm_pick_score", float(picks.scores.mean()))
 
+    def _correlation(self, module, args) -> None:
+        m = args[0]  # (B, K, H, W) raw dot products of the picks with ID-hat_t
+        self._add("tdrm_m_channel_max", float(m.amax(dim=1).mean()))  # what the spatial gate sees
+        self._add("tdrm_m_abs", float(m.abs().mean()))
+
     def _gate(self, which: str):
         def hook(module, args, out) -> None:  # out: the gate's logits, before the sigmoid
             saturated = (out.abs() > SATURATED_LOGIT).float().mean()
@@ -232,6 +238,8 @@ class HeadRecorder:
             "tdrm_picks_above",
             "tdrm_pick_score",
             "tdrm_mhat_effect",
+            "tdrm_m_channel_max",
+            "tdrm_m_abs",
         ):
             if key in self.rows:
                 out[key] = statistics.fmean(self.rows[key])
@@ -390,6 +398,8 @@ STAT_ROWS = (
     ("tebm_beta_abs", "TEBM BN mean |beta|"),
     ("tdrm_picks_above", "TDRM picks of K above the score threshold"),
     ("tdrm_pick_score", "TDRM mean pick score"),
+    ("tdrm_m_abs", "TDRM correlation M mean |value|"),
+    ("tdrm_m_channel_max", "TDRM correlation M channel max, mean over positions"),
     ("tdrm_channel_saturated", "TDRM channel gates saturated (share)"),
     ("tdrm_channel_open", "TDRM channel gate mean (sigmoid)"),
     ("tdrm_spatial_saturated", "TDRM spatial gates saturated (share)"),
