@@ -247,6 +247,8 @@ class HeadRecorder:
             for key in (f"tdrm_{which}_saturated", f"tdrm_{which}_open"):
                 if key in self.rows:
                     out[key] = statistics.fmean(self.rows[key])
+        if self.net.tdrm is not None:  # > 0 lets a large correlation open the spatial gate
+            out["tdrm_spatial_kernel_sum"] = float(self.net.tdrm.SAAN.s_attention.weight.sum())
         if "tebm_w_s" in self.rows:
             w = torch.stack(self.rows["tebm_w_s"])  # (N, D)
             out["tebm_ws_abs"] = float(w.abs().mean())
@@ -404,6 +406,7 @@ STAT_ROWS = (
     ("tdrm_channel_open", "TDRM channel gate mean (sigmoid)"),
     ("tdrm_spatial_saturated", "TDRM spatial gates saturated (share)"),
     ("tdrm_spatial_open", "TDRM spatial gate mean (sigmoid)"),
+    ("tdrm_spatial_kernel_sum", "TDRM spatial gate 7x7 kernel sum"),
     ("tdrm_mhat_effect", "TDRM ||psi([M-hat,FM]) - psi([0,FM])|| / ||psi||"),
 )
 

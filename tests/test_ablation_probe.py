@@ -128,6 +128,9 @@ def test_recorder_reads_the_heads(net):
     assert 0 <= stats["tdrm_channel_saturated"] <= 1 and 0 <= stats["tdrm_picks_above"] <= 128
     assert 0 < stats["tdrm_spatial_open"] < 1 and 0 < stats["tdrm_channel_open"] < 1
     assert stats["tdrm_m_abs"] > 0 and len(rec.rows["tdrm_m_channel_max"]) == 3
+    assert stats["tdrm_spatial_kernel_sum"] == pytest.approx(
+        float(net.tdrm.SAAN.s_attention.weight.sum())
+    )
     # hooks removed on exit
     net.step(frames[0])
     assert len(rec.rows["tebm_w_s"]) == 3
