@@ -248,7 +248,9 @@ class HeadRecorder:
                 if key in self.rows:
                     out[key] = statistics.fmean(self.rows[key])
         if self.net.tdrm is not None:  # > 0 lets a large correlation open the spatial gate
-            out["tdrm_spatial_kernel_sum"] = float(self.net.tdrm.SAAN.s_attention.weight.sum())
+            out["tdrm_spatial_kernel_sum"] = float(
+                self.net.tdrm.SAAN.s_attention.weight.detach().sum()
+            )
         if "tebm_w_s" in self.rows:
             w = torch.stack(self.rows["tebm_w_s"])  # (N, D)
             out["tebm_ws_abs"] = float(w.abs().mean())
