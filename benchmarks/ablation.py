@@ -9,9 +9,10 @@ change):
     tdrm     synthetic-tdrm      + TDRM             (row 3)
     stcmot   synthetic           + TEBM + TDRM      (row 4, the README's main job)
 
-and one control arm, run only when asked (``--arms tebm-paper``):
+and two control arms, run only when asked (``--arms tebm-paper,tebm-psi``):
 
     tebm-paper  synthetic-tebm-paper  + TEBM, its ``paper`` variant (LayerNorm descriptor)
+    tebm-psi    synthetic-tebm-psi    + TEBM's psi block only (no boosting from frame t-1)
 
 For every arm and seed (the recipe's ``seed``: weight init, augmentation and pair sampling; the
 training data, the test sets and everything else are fixed) it runs real ``stcmot`` commands:
@@ -74,7 +75,9 @@ ARMS = {
     "tebm": "synthetic-tebm",
     "tdrm": "synthetic-tdrm",
     "stcmot": "synthetic",
-    "tebm-paper": "synthetic-tebm-paper",  # a control, not a Table II row: run with --arms
+    # controls, not Table II rows (run with --arms): TEBM's paper variant; psi without boosting
+    "tebm-paper": "synthetic-tebm-paper",
+    "tebm-psi": "synthetic-tebm-psi",
 }
 TABLE_II = ("fairmot", "tebm", "tdrm", "stcmot")  # the study's arms by default
 BASELINE = "fairmot"

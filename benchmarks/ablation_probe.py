@@ -76,7 +76,7 @@ def interventions_of(net) -> list[str]:
     applies = {
         "as trained": True,
         "no temporal": net.tebm is not None or net.tdrm is not None,
-        "descriptor off": net.tebm is not None,
+        "descriptor off": net.tebm is not None and net.tebm.W is not None,
         "correlation off": net.tdrm is not None,
         "tdrm bypassed": net.tdrm is not None,
     }
@@ -145,7 +145,7 @@ class HeadRecorder:
 
     def __enter__(self) -> HeadRecorder:
         net = self.net
-        if net.tebm is not None:
+        if net.tebm is not None and net.tebm.W is not None:  # not the psi-only control
             self._handles.append(net.tebm.W[0].register_forward_hook(self._tebm_conv))
             self._handles.append(net.tebm.W.register_forward_hook(self._tebm_descriptor))
             self._handles.append(net.tebm.register_forward_hook(self._tebm_out))

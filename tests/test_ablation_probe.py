@@ -48,6 +48,11 @@ def test_interventions_apply_to_the_heads_present(net):
     ]
     fair = build_model(load_recipe("synthetic-fairmot", TINY))
     assert probe.interventions_of(fair) == ["as trained"]
+    psi = build_model(load_recipe("synthetic-tebm-psi", TINY)).eval()
+    assert probe.interventions_of(psi) == ["as trained", "no temporal"]
+    with torch.no_grad(), probe.HeadRecorder(psi, 0.1) as rec:  # nothing of a descriptor
+        psi.step(np.zeros((64, 96, 3), np.uint8))
+    assert rec.summary() == {}
 
 
 @torch.no_grad()

@@ -88,6 +88,7 @@ SYNTHETIC_ARMS = {  # the four Table II rows and the control arm
     "synthetic-tdrm": (False, True),
     "synthetic": (True, True),
     "synthetic-tebm-paper": (True, False),
+    "synthetic-tebm-psi": (True, False),
 }
 
 
@@ -109,3 +110,4 @@ def test_synthetic_arms_differ_only_in_the_temporal_heads(recipe):
     assert (net.tebm is not None, net.tdrm is not None) == SYNTHETIC_ARMS[recipe]
     if net.tebm is not None:
         assert net.tebm.variant == ("paper" if recipe.endswith("-paper") else "official")
+        assert (net.tebm.W is None) == recipe.endswith("-psi")

@@ -52,6 +52,9 @@ class TEBM(nn.Module):
     Args:
         dim: ReID channels D (128 official).
         variant: ``"official"`` or ``"paper"``.
+        boost: False drops the temporal boosting altogether (no descriptor ``W``, nothing read
+            from ``prev_id``): ID-hat_t = psi(ID_t). Not in either source: the ablation's
+            control for "is it the boosting or the extra psi block?" (docs/ablation.md).
 
     Shapes:
         prev_id: (B, D, H, W) ID_{t-1}; cur_id: (B, D, H, W) ID_t -> (B, D, H, W) ID-hat_t.
@@ -60,10 +63,11 @@ class TEBM(nn.Module):
         StcmotError: unknown variant; mismatched inputs; official variant, train mode, B == 1.
     """
 
-    def __init__(self, dim: int = 128, variant: str = "official") -> None:
+    def __init__(self, dim: int = 128, variant: str = "official", boost: bool = True) -> None:
         super().__init__()
         self.dim = dim
         self.variant = check_variant("TEBM", variant)
+        self.boost = boost
         if variant == "official":
             self.W = nn.Sequential(nn.Conv2d(dim, dim, 1), nn.BatchNorm2d(dim))
             self.c_attention = nn.Sequential(
@@ -81,6 +85,8 @@ class TEBM(nn.Module):
                 nn.Conv2d(dim, dim, 1),
             )
         self._init_weights()
+        if not boost:
+            self.W = None  # psi alone
 
     def _init_weights(self) -> None:
         # official: normal(0, sqrt(2 / n)), n = k*k*C_out, on every conv; BN 1 / 0.
@@ -101,8 +107,9 @@ class TEBM(nn.Module):
         return self.c_attention
 
     @property
-    def descriptor(self) -> nn.Sequential:
-        """The conv + norm making W_s in Eq. (2) (``W`` in the official names)."""
+    def descriptor(self) -> nn.Sequential | None:
+        """The conv + norm making W_s in Eq. (2) (``W`` in the official names); None without
+        ``boost``."""
         return self.W
 
     def _aggregate_official(self, prev_id: Tensor, cur_id: Tensor) -> Tensor:
@@ -128,6 +135,8 @@ class TEBM(nn.Module):
                 f"TEBM(dim={self.dim}) needs prev_id and cur_id of one shape (B, {self.dim}, H, W); "
                 f"got {tuple(prev_id.shape)} and {tuple(cur_id.shape)}"
             )
+        if self.W is None:  # boost=False: the ablation's control, psi alone
+            return self.c_attention(cur_id)
         if self.variant == "official":
             if self.training and cur_id.shape[0] < 2:
                 raise StcmotError(

@@ -232,3 +232,24 @@ def test_official_psi_cancels_a_common_scale_of_the_boost() -> None:
                 tebm.c_attention[1].running_var.fill_(0.5)
             one, scaled = tebm.psi(cur), tebm.psi(cur * 1.7)
         assert torch.allclose(one, scaled, atol=1e-4) is invariant, variant
+
+
+@pytest.mark.parametrize("variant", ["official", "paper"])
+def test_without_boost_it_is_psi_alone(variant: str) -> None:
+    """boost=False (the ablation's control): no descriptor parameters, frame t-1 unused, the
+    output psi(ID_t) with the same psi init as the boosted module of the same seed."""
+    prev, cur = _maps(seed=10)
+    torch.manual_seed(3)
+    boosted = TEBM(variant=variant)
+    torch.manual_seed(3)
+    plain = TEBM(variant=variant, boost=False).train()
+    assert plain.W is None and plain.descriptor is None
+    assert not any(k.startswith("W.") for k in plain.state_dict())
+    for k, v in plain.state_dict().items():
+        assert torch.equal(v, boosted.state_dict()[k]), k
+    with torch.no_grad():
+        out = plain(prev, cur)
+        assert torch.equal(out, plain.psi(cur))
+        assert torch.equal(out, plain(torch.zeros_like(prev), cur))
+    # batch 1 in training is fine without the descriptor BatchNorm
+    assert plain(prev[:1], cur[:1]).shape == (1, D, H, W)
