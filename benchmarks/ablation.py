@@ -83,6 +83,7 @@ TABLE_II = ("fairmot", "tebm", "tdrm", "stcmot")  # the study's arms by default
 BASELINE = "fairmot"
 METRICS = ("MOTA", "IDF1", "HOTA", "IDSW")
 DIAGNOSTICS = ("DetA", "AssA", "Recall", "Precision")  # where a MOTA / IDF1 change comes from
+SMALL_CLASS = "pedestrian"  # the synthetic generator's smallest Task 4b class: 4.5 x 10 px
 
 
 @dataclass(frozen=True)
@@ -416,14 +417,11 @@ def report(docs: list[dict], arms: list[str]) -> str:
     for test in tests:
         described = next(d["tests"][test]["set"] for d in docs if test in d["tests"])
         lines += _arm_tables(by_arm, arms, test, METRICS, f"{test} ({described})", test)
-        lines += _arm_tables(
-            by_arm,
-            arms,
-            test,
-            DIAGNOSTICS,
-            f"{test}, detection vs association",
-            f"{test}, DetA / AssA",
-        )
+        both = f"{test}, detection vs association"
+        lines += _arm_tables(by_arm, arms, test, DIAGNOSTICS, both, both)
+        if any(SMALL_CLASS in d["tests"].get(test, {}).get("per_class", {}) for d in docs):
+            small = f"{test}, small objects ({SMALL_CLASS})"
+            lines += _arm_tables(by_arm, arms, test, METRICS, small, small, cls=SMALL_CLASS)
         classes = list(
             dict.fromkeys(
                 c for d in docs if test in d["tests"] for c in d["tests"][test]["per_class"]
@@ -444,15 +442,18 @@ def report(docs: list[dict], arms: list[str]) -> str:
     return "\n".join(lines)
 
 
-def _arm_tables(by_arm, arms, test: str, metrics, title: str, paired_title: str) -> list[str]:
+def _arm_tables(
+    by_arm, arms, test: str, metrics, title: str, paired_title: str, cls: str | None = None
+) -> list[str]:
     """Mean ± sd of ``metrics`` per arm (``## <title>: mean ± sd``), then each arm's paired
-    difference to the baseline (``## <paired_title>: paired difference to ...``)."""
+    difference to the baseline (``## <paired_title>: paired difference to ...``); of class
+    ``cls`` only when given."""
     rows = []
     for arm in arms:
         runs = by_arm[arm]
         rows.append(
             [arm, len(runs)]
-            + [mean_sd([_metric(d, test, m) for d in runs.values()]) for m in metrics]
+            + [mean_sd([_metric(d, test, m, cls) for d in runs.values()]) for m in metrics]
         )
     out = [table(["arm", "seeds", *metrics], rows, f"## {title}: mean ± sd")]
     if BASELINE not in by_arm:
@@ -465,8 +466,8 @@ def _arm_tables(by_arm, arms, test: str, metrics, title: str, paired_title: str)
             [arm]
             + [
                 paired(
-                    {s: _metric(d, test, m) for s, d in by_arm[BASELINE].items()},
-                    {s: _metric(d, test, m) for s, d in by_arm[arm].items()},
+                    {s: _metric(d, test, m, cls) for s, d in by_arm[BASELINE].items()},
+                    {s: _metric(d, test, m, cls) for s, d in by_arm[arm].items()},
                 )
                 for m in metrics
             ]

@@ -328,6 +328,33 @@ def test_ablation_statistics():
     assert ablation.paired({1: 10.0}, {1: 9.0, 2: 1.0}) == "-1.0 (n=1)"
 
 
+def test_ablation_report_small_objects_are_the_pedestrian_class():
+    """The small-object tables read the per-class (pedestrian) scores, not the overall ones."""
+    sys.path.insert(0, str(BENCH))
+    import ablation
+
+    def doc(arm, seed, overall, pedestrian):
+        scores = {m: overall for m in ("MOTA", "IDF1", "HOTA", "IDSW", *ablation.DIAGNOSTICS)}
+        ped = {m: pedestrian for m in ("MOTA", "IDF1", "HOTA", "IDSW")}
+        return {
+            "arm": arm,
+            "seed": seed,
+            "commit": "0" * 40,
+            "machine": "m",
+            "precision": "32-true",
+            "schedule": "main",
+            "fit_minutes": 1.0,
+            "tests": {"8-scene": {"set": "s", "overall": scores, "per_class": {"pedestrian": ped}}},
+        }
+
+    docs = [doc("fairmot", 1, 50.0, 40.0), doc("fairmot", 2, 52.0, 42.0)]
+    docs += [doc("tebm", 1, 50.0, 45.0), doc("tebm", 2, 52.0, 48.0)]  # pedestrian +5, +6
+    out = ablation.report(docs, ["fairmot", "tebm"])
+    small = rows(out, "## 8-scene, small objects (pedestrian): paired difference")
+    assert small[0][0] == "tebm" and small[0][1].startswith("+5.5 [")
+    assert rows(out, "## 8-scene: paired difference")[0][1] == "+0.0 [+0.0, +0.0]"
+
+
 def test_ablation_tiny(tmp_path):
     """Two arms x two seeds at the tiny schedule: trains, tracks, scores, writes one JSON per
     run, prints mean ± sd and paired intervals; a second call skips what is scored, and a run
