@@ -14,9 +14,11 @@ same frames):
     tdrm bypassed    the plain heatmap of FM_t (the head frame t-1 uses) instead of TDRM's
                      refinement (TDRM only)
 
-Besides the tracking scores, every pass measures the embeddings themselves, free of detection
-errors: ``ReID-NN`` is the share of ground-truth objects (seen in two consecutive frames) whose
-nearest previous-frame object by cosine, embeddings read at the GT box centres, is itself.
+Besides the tracking scores, every pass measures the embeddings and the detections themselves:
+``ReID-NN`` is the share of ground-truth objects (seen in two consecutive frames) whose nearest
+previous-frame object by cosine, embeddings read at the GT box centres, is itself (free of
+detection errors); ``AP50`` is the detections' COCO AP at IoU 0.5 over every score threshold
+(free of the tracker's thresholds).
 
 The paired difference (intervention - as trained, same checkpoint) says how much the trained
 network relies on that part; over the seeds it gets a mean and a 95 % t interval like the
@@ -64,7 +66,7 @@ from _common import conditions, cpu_model, table  # noqa: E402
 
 PROBED_ARMS = tuple(ablation.ARMS)  # fairmot: as trained only (ReID-NN)
 SCORES = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "Recall", "Precision")
-DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "ReID-NN")
+DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "ReID-NN", "AP50")
 SATURATED_LOGIT = math.log(99.0)  # |logit| above this: sigmoid < 0.01 or > 0.99
 
 
@@ -280,18 +282,27 @@ def _cosine_distance(a, b) -> float:
     return float((1 - F.cosine_similarity(a, b, dim=1)).mean())
 
 
-class ReidProbe:
-    """A streaming network that also scores its ReID map on one sequence's ground truth.
+class GroundTruthProbe:
+    """A streaming network that also scores its embeddings and detections on one sequence's
+    ground truth, frame by frame.
 
-    At every frame it samples the embedding map the decode reads (TEBM's output, else the ReID
-    head's) at each GT box centre and asks, for every object also present in the previous
-    frame, whether its nearest previous-frame object (cosine) is itself: the frame-to-frame
-    re-identification the tracker's appearance cost relies on, free of detection errors.
+    - ReID: it samples the embedding map the decode reads (TEBM's output, else the ReID
+      head's) at each GT box centre and asks, for every object also present in the previous
+      frame, whether its nearest previous-frame object (cosine) is itself: the frame-to-frame
+      re-identification the tracker's appearance cost relies on, free of detection errors.
+    - Detection: it keeps each frame's detections (the best :data:`MAP_DETECTIONS` by score)
+      and GT boxes, with classes as data set categories, for a COCO AP at IoU 0.5 over every
+      score threshold (:func:`stcmot.metrics.mean_average_precision`), which no tracker
+      threshold biases. Ignored regions are not removed (the comparison is paired: the same GT
+      for every pass).
     """
 
-    def __init__(self, target, net, seq) -> None:
+    def __init__(self, target, net, seq, categories) -> None:
         self.target, self.net, self.seq = target, net, seq
+        self.categories = categories
         self.hits = self.total = 0
+        self.preds: list[dict] = []
+        self.targets: list[dict] = []
         self._map = None
         self._prev = None  # (ids, embeddings) of the previous frame
         self._frame = 0
@@ -336,6 +347,23 @@ class ReidProbe:
             self.hits += int((prev_ids[nearest] == ids)[both].sum())
             self.total += int(both.sum())
         self._prev = (ids, emb)
+        from stcmot.metrics import MAP_DETECTIONS
+
+        best = np.argsort(-dets.scores, kind="stable")[:MAP_DETECTIONS]
+        self.preds.append(
+            {
+                "boxes": torch.from_numpy(dets.boxes[best]).float(),
+                "scores": torch.from_numpy(dets.scores[best]).float(),
+                "labels": torch.from_numpy(self.categories[dets.classes[best]]).long(),
+            }
+        )
+        xyxy = np.column_stack([boxes[:, :2], boxes[:, :2] + boxes[:, 2:]])
+        self.targets.append(
+            {
+                "boxes": torch.from_numpy(xyxy.reshape(-1, 4)).float(),
+                "labels": torch.from_numpy(ann.category[rows].astype(np.int64)),
+            }
+        )
         return dets
 
 
@@ -346,6 +374,7 @@ def probe_run(ckpt: Path, tests: dict[str, Path], hota: bool, log=sys.stderr) ->
     from stcmot.data import load_sequences
     from stcmot.data.sources import Source
     from stcmot.eval import evaluate
+    from stcmot.metrics import mean_average_precision
     from stcmot.models import load_model
     from stcmot.track import build_tracker, categories_of, track_source, tracking_recipe
 
@@ -360,26 +389,30 @@ def probe_run(ckpt: Path, tests: dict[str, Path], hota: bool, log=sys.stderr) ->
             seqs = load_sequences(gt)
             tracker = build_tracker(cfg["tracker"])
             results, hits, total = {}, 0, 0
+            ap = mean_average_precision()
             with intervention(net, name) as target:
                 recorder = HeadRecorder(net, net.score_threshold) if name == "as trained" else None
                 with recorder or contextlib.nullcontext():
                     for seq in seqs:
-                        reid = ReidProbe(target, net, seq)
+                        reid = GroundTruthProbe(target, net, seq, categories)
                         src = Source(seq.name, seq.num_frames, seq.read_frame, path=Path(gt))
                         res = track_source(
                             src, tracker, reid, categories=categories, progress=False
                         )
                         results[seq.name] = res.as_results()
                         hits, total = hits + reid.hits, total + reid.total
+                        ap.update(reid.preds, reid.targets)
             result = evaluate(gt, results, "visdrone", sequences=[s.name for s in seqs], hota=hota)
             overall = result.overall.to_dict()
             scores[test] = {k: overall[k] for k in SCORES if k in overall}
             scores[test]["ReID-NN"] = 100.0 * hits / max(total, 1)
+            scores[test]["AP50"] = 100.0 * float(ap.compute()["map_50"])
             if recorder is not None:
                 doc["stats"][test] = recorder.summary()
             print(
                 f"#   {name:16s} {test:10s} MOTA {overall['MOTA']:5.1f} IDF1 "
                 f"{overall['IDF1']:5.1f} ReID-NN {scores[test]['ReID-NN']:5.1f} "
+                f"AP50 {scores[test]['AP50']:5.1f} "
                 f"({time.perf_counter() - start:.0f} s)",
                 file=log,
                 flush=True,

@@ -165,15 +165,20 @@ def test_reid_probe_scores_nearest_neighbours_on_ground_truth(tmp_path):
     frames once, and an embedding map that is the same vector everywhere (which cannot tell
     objects apart) scores exactly the share of queries whose nearest pick, the first object of
     the previous frame, happens to be themselves."""
+    from omegaconf import OmegaConf
+
     from stcmot.data import load_sequences
     from stcmot.synth import SynthConfig, ensure_synthesized
+    from stcmot.track import categories_of
 
     root = tmp_path / "seq"
     ensure_synthesized(root, SynthConfig(sequences=1, frames=4, size=(192, 128), seed=5))
     seq = load_sequences(root)[0]
     torch.manual_seed(0)
-    net = build_model(load_recipe("synthetic-fairmot", TINY)).eval()
-    probe_ = probe.ReidProbe(net, net, seq)
+    recipe = load_recipe("synthetic-fairmot", TINY)
+    net = build_model(recipe).eval()
+    categories = categories_of(OmegaConf.to_container(recipe, resolve=True))
+    probe_ = probe.GroundTruthProbe(net, net, seq, categories)
     probe_.reset()
     for f in range(1, seq.num_frames + 1):
         dets = probe_.step(seq.read_frame(f))
@@ -186,6 +191,13 @@ def test_reid_probe_scores_nearest_neighbours_on_ground_truth(tmp_path):
         if (ann.frame == f - 1).sum() > 1
     )
     assert probe_.total == expect > 0 and 0 <= probe_.hits <= probe_.total
+    # one detection and one GT record per frame, GT labels the data set's categories
+    assert len(probe_.preds) == len(probe_.targets) == seq.num_frames
+    assert sum(len(t["boxes"]) for t in probe_.targets) == len(ann.frame)
+    assert set(torch.cat([t["labels"] for t in probe_.targets]).tolist()) <= set(
+        categories.tolist()
+    )
+    assert all(len(p["boxes"]) <= 100 for p in probe_.preds)
 
     # a constant embedding map: argmax picks the first previous object for every query
     class Constant(torch.nn.Module):
@@ -193,7 +205,7 @@ def test_reid_probe_scores_nearest_neighbours_on_ground_truth(tmp_path):
             return torch.ones(fm.shape[0], 128, *fm.shape[2:])
 
     net.reid = Constant()
-    const = probe.ReidProbe(net, net, seq)
+    const = probe.GroundTruthProbe(net, net, seq, categories)
     const.reset()
     for f in range(1, seq.num_frames + 1):
         const.step(seq.read_frame(f))

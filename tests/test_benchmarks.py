@@ -424,7 +424,7 @@ def test_ablation_tiny(tmp_path):
         assert {k: mem[k] for k in ("MOTA", "IDF1", "IDSW")} == {
             k: cli[k] for k in ("MOTA", "IDF1", "IDSW")
         }
-        assert 0 <= mem["ReID-NN"] <= 100
+        assert 0 <= mem["ReID-NN"] <= 100 and 0 <= mem["AP50"] <= 100
     assert set(full["stats"]["8-scene"]) >= {"tebm_ws_abs", "tebm_z_train_abs", "tdrm_mhat_effect"}
     body = rows(out, "## 8-scene: as trained")
     assert [(r[0], r[2]) for r in body] == [("fairmot", "as trained")] + [
