@@ -37,7 +37,7 @@ set (seed 80, 8 x 30, half of the objects copy a neighbour's look; the recipe's 
 
 Usage::
 
-    nice -n 19 python benchmarks/ablation.py                  # the whole study (main schedule)
+    nice -n 19 python benchmarks/ablation.py --jobs 2         # the whole study, two runs at a time
     python benchmarks/ablation.py --arms fairmot,stcmot --seeds 1
     python benchmarks/ablation.py --report                    # only the table of what is scored
     python benchmarks/ablation.py --schedule tiny --runs /tmp/abl --results /tmp/abl/scores
@@ -61,6 +61,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -149,9 +150,44 @@ def _stcmot(*args: str) -> list[str]:
     return [sys.executable, "-m", "stcmot.cli", *args]
 
 
-def _run(cmd: list[str], log) -> None:
+_LIVE: set[subprocess.Popen] = set()  # the stcmot steps running now (one per job)
+_LIVE_LOCK = threading.Lock()
+_STOP = threading.Event()  # set when the study is stopped: no job starts another step
+
+
+def _run(cmd: list[str], log, env: dict | None = None) -> None:
+    """Run one stcmot step; its output goes to ``log`` when that is a file (a parallel job's
+    own log), else to this process's stdout. Killed if this thread is interrupted."""
     print("$ " + shlex.join(cmd), file=log, flush=True)
-    subprocess.run(cmd, check=True)
+    to_file = log is not sys.stdout and hasattr(log, "fileno")
+    with _LIVE_LOCK:
+        if _STOP.is_set():
+            raise SystemExit(1)
+        proc = subprocess.Popen(
+            cmd,
+            stdout=log if to_file else None,
+            stderr=subprocess.STDOUT if to_file else None,
+            env=env,
+        )
+        _LIVE.add(proc)
+    try:
+        rc = proc.wait()
+    finally:
+        with _LIVE_LOCK:
+            _LIVE.discard(proc)
+        if proc.poll() is None:  # interrupted here (SIGTERM, Ctrl-C): the step goes too
+            proc.kill()
+            proc.wait()
+    if rc:
+        raise subprocess.CalledProcessError(rc, cmd)
+
+
+def _stop_all() -> None:
+    """Stop every running step of a parallel study (its jobs then fail and end)."""
+    with _LIVE_LOCK:
+        _STOP.set()
+        for proc in _LIVE:
+            proc.kill()
 
 
 def _code_commit() -> dict:
@@ -212,7 +248,7 @@ def _ensure_test_sets(root: Path, tests, synth_base: dict) -> dict[str, Path]:
     return paths
 
 
-def _fit(arm: str, seed: int, schedule: Schedule, run_dir: Path, runs: Path, log) -> dict:
+def _fit(arm: str, seed: int, schedule: Schedule, run_dir: Path, runs: Path, log, env=None) -> dict:
     """Train (or finish training) one arm/seed; returns fit facts."""
     done = run_dir / "fit-done.json"
     if done.is_file():
@@ -220,7 +256,7 @@ def _fit(arm: str, seed: int, schedule: Schedule, run_dir: Path, runs: Path, log
     last = run_dir / "checkpoints" / "last.ckpt"
     start = time.perf_counter()
     if last.is_file():
-        _run(_stcmot("fit", "--resume", str(run_dir)), log)
+        _run(_stcmot("fit", "--resume", str(run_dir)), log, env)
         resumed = True
     else:
         if run_dir.exists():  # killed before its first checkpoint: nothing to keep
@@ -241,6 +277,7 @@ def _fit(arm: str, seed: int, schedule: Schedule, run_dir: Path, runs: Path, log
                 *overrides,
             ),
             log,
+            env,
         )
         resumed = False
     facts = {"fit_minutes": (time.perf_counter() - start) / 60, "resumed": resumed}
@@ -248,7 +285,7 @@ def _fit(arm: str, seed: int, schedule: Schedule, run_dir: Path, runs: Path, log
     return facts
 
 
-def _score(run_dir: Path, tests: dict[str, Path], hota: bool, log) -> dict:
+def _score(run_dir: Path, tests: dict[str, Path], hota: bool, log, env=None) -> dict:
     """Track every test set with the run's last.ckpt and score it (VisDrone Task 4b)."""
     ckpt = run_dir / "checkpoints" / "last.ckpt"
     scores = {}
@@ -268,6 +305,7 @@ def _score(run_dir: Path, tests: dict[str, Path], hota: bool, log) -> dict:
                 "--no-progress",
             ),
             log,
+            env,
         )
         report = run_dir / "tests" / f"{name}.json"
         _run(
@@ -284,6 +322,7 @@ def _score(run_dir: Path, tests: dict[str, Path], hota: bool, log) -> dict:
                 *(["--hota"] if hota else []),
             ),
             log,
+            env,
         )
         doc = json.loads(report.read_text())
         scores[name] = {"overall": doc["overall"], "per_class": doc["per_class"]}
@@ -308,36 +347,78 @@ def run_study(args, schedule: Schedule, log=sys.stdout) -> None:
     from omegaconf import OmegaConf
 
     precision = resolve_precision(OmegaConf.to_container(base_cfg.trainer))
+    jobs = args.jobs
+    threads = max(1, (os.cpu_count() or 1) // jobs)
+
+    def one(arm: str, seed: int) -> None:
+        out = results / f"{arm}-seed{seed}.json"
+        run_dir = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}"
+        print(f"# {arm} seed {seed}: {run_dir}", file=log, flush=True)
+        if jobs == 1:
+            job_log, env = log, None
+            used = int(os.environ.get("OMP_NUM_THREADS") or os.cpu_count() or 1)
+        else:  # each job in its own log, its steps on cpus / jobs threads
+            (runs / "fit").mkdir(parents=True, exist_ok=True)
+            job_log = open(runs / "fit" / f"{run_dir.name}.log", "a", encoding="utf-8")  # noqa: SIM115
+            env = {**os.environ, "OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
+            used = threads
+            print(f"# {arm} seed {seed}: its output in {job_log.name}", file=log, flush=True)
+        try:
+            fit_facts = _fit(arm, seed, schedule, run_dir, runs, job_log, env)
+            scores = _score(run_dir, tests, hota, job_log, env)
+        finally:
+            if job_log is not log:
+                job_log.close()
+        _write_json(
+            out,
+            {
+                "arm": arm,
+                "recipe": ARMS[arm],
+                "seed": seed,
+                "schedule": args.schedule,
+                "overrides": list(schedule.overrides),
+                **code,
+                "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
+                "precision": precision,
+                "threads": used,
+                "jobs": jobs,
+                "date": time.strftime("%Y-%m-%d %H:%M"),
+                **fit_facts,
+                "validation": last_validation(run_dir),
+                "tests": {t.name: {"set": t.describe(), **scores[t.name]} for t in schedule.tests},
+            },
+        )
+        print(f"# {arm} seed {seed}: wrote {out}", file=log, flush=True)
+
+    todo = []
     for seed in args.seeds:  # seed-major: a partial study still has complete pairs
         for arm in args.arms:
             out = results / f"{arm}-seed{seed}.json"
             if out.is_file():
                 print(f"# {arm} seed {seed}: scored ({out}), skipped", file=log, flush=True)
-                continue
-            run_dir = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}"
-            print(f"# {arm} seed {seed}: {run_dir}", file=log, flush=True)
-            fit_facts = _fit(arm, seed, schedule, run_dir, runs, log)
-            scores = _score(run_dir, tests, hota, log)
-            _write_json(
-                out,
-                {
-                    "arm": arm,
-                    "recipe": ARMS[arm],
-                    "seed": seed,
-                    "schedule": args.schedule,
-                    "overrides": list(schedule.overrides),
-                    **code,
-                    "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
-                    "precision": precision,
-                    "date": time.strftime("%Y-%m-%d %H:%M"),
-                    **fit_facts,
-                    "validation": last_validation(run_dir),
-                    "tests": {
-                        t.name: {"set": t.describe(), **scores[t.name]} for t in schedule.tests
-                    },
-                },
-            )
-            print(f"# {arm} seed {seed}: wrote {out}", file=log, flush=True)
+            else:
+                todo.append((arm, seed))
+    if jobs == 1:
+        for arm, seed in todo:
+            one(arm, seed)
+        return
+    from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
+
+    pool = ThreadPoolExecutor(max_workers=jobs)
+    futures = [pool.submit(one, arm, seed) for arm, seed in todo]
+    try:
+        done, _ = wait(futures, return_when=FIRST_EXCEPTION)
+        failed = [f for f in done if f.exception() is not None]
+        if failed:  # let the running jobs finish their run, start no new one
+            for f in futures:
+                f.cancel()
+            wait(futures)
+            raise failed[0].exception()
+    except BaseException:
+        _stop_all()
+        pool.shutdown(wait=True, cancel_futures=True)
+        raise
+    pool.shutdown(wait=True)
 
 
 # -- the report -------------------------------------------------------------------------------
@@ -499,6 +580,16 @@ def _names(text: str) -> list[str]:
     return names
 
 
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
 def _seeds(text: str) -> list[int]:
     try:
         seeds = [int(t) for t in text.split(",") if t.strip()]
@@ -536,6 +627,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=Path(__file__).resolve().parent / "results" / "ablation",
         help="where the per-run score JSONs go, one folder per schedule "
         "(benchmarks/results/ablation)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=_positive,
+        default=1,
+        help="runs at a time, each on cpus / jobs threads and with its own log beside its run "
+        "folder (1; on a 2-core host, 2 gave 1.3x the throughput of 1)",
     )
     p.add_argument("--report", action="store_true", help="only print the table of scored runs")
     return p.parse_args(argv)

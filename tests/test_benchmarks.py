@@ -328,6 +328,32 @@ def test_ablation_statistics():
     assert ablation.paired({1: 10.0}, {1: 9.0, 2: 1.0}) == "-1.0 (n=1)"
 
 
+def test_ablation_tiny_two_jobs_at_a_time(tmp_path):
+    """--jobs 2: two runs at once, each on cpus / 2 threads with its own log; both scored."""
+    runs, scores = tmp_path / "runs", tmp_path / "scores"
+    args = ["--schedule", "tiny", "--arms", "fairmot,tebm", "--seeds", "3", "--jobs", "2"]
+    out = run("ablation.py", *args, "--runs", str(runs), "--results", str(scores), timeout=600)
+    import json
+
+    for arm in ("fairmot", "tebm"):
+        doc = json.loads((scores / "tiny" / f"{arm}-seed3.json").read_text())
+        assert doc["jobs"] == 2 and doc["threads"] == max(1, (os.cpu_count() or 1) // 2)
+        job_log = (runs / "fit" / f"tiny-{arm}-seed3.log").read_text()
+        assert "stcmot.cli fit" in job_log and "stcmot.cli eval" in job_log
+        assert f"its output in {runs / 'fit' / f'tiny-{arm}-seed3.log'}" in out
+    assert [r[0] for r in rows(out, "## 8-scene (seed 78, 2 x 3 frames): mean ± sd")] == [
+        "fairmot",
+        "tebm",
+    ]
+
+
+def test_ablation_refuses_bad_jobs():
+    proc = subprocess.run(
+        [sys.executable, str(BENCH / "ablation.py"), "--jobs", "0"], capture_output=True, text=True
+    )
+    assert proc.returncode == 2 and "expected a positive integer, got '0'" in proc.stderr
+
+
 def test_ablation_report_small_objects_are_the_pedestrian_class():
     """The small-object tables read the per-class (pedestrian) scores, not the overall ones."""
     sys.path.insert(0, str(BENCH))
