@@ -64,7 +64,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 import ablation  # noqa: E402
 from _common import conditions, cpu_model, table  # noqa: E402
 
-PROBED_ARMS = tuple(ablation.ARMS)  # fairmot: as trained only (ReID-NN)
+PROBED_ARMS = tuple(ablation.ARMS)  # fairmot: as trained only (ReID-NN, AP50)
 SCORES = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "Recall", "Precision")
 DELTAS = ("MOTA", "IDF1", "HOTA", "DetA", "AssA", "IDSW", "ReID-NN", "AP50")
 SATURATED_LOGIT = math.log(99.0)  # |logit| above this: sigmoid < 0.01 or > 0.99
