@@ -347,6 +347,52 @@ def test_ablation_tiny_two_jobs_at_a_time(tmp_path):
     ]
 
 
+@pytest.mark.skipif(not Path("/proc/self/cmdline").exists(), reason="reads /proc")
+def test_ablation_sigterm_stops_every_running_job(tmp_path):
+    """A SIGTERM to a --jobs 2 study ends it and both of its running stcmot steps."""
+    import signal
+    import time
+
+    runs = tmp_path / "runs"
+    cmd = [sys.executable, str(BENCH / "ablation.py"), "--schedule", "tiny", "--jobs", "2"]
+    cmd += ["--arms", "fairmot,tebm", "--seeds", "7", "--runs", str(runs)]
+    cmd += ["--results", str(tmp_path / "scores")]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env
+    )
+
+    def steps() -> list[str]:  # the stcmot processes working on this study's runs
+        found = []
+        for d in Path("/proc").iterdir():
+            try:
+                line = (d / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if "stcmot.cli" in line and str(runs) in line:
+                found.append(line)
+        return found
+
+    try:
+        deadline = time.monotonic() + 120
+        while len(steps()) < 2 and time.monotonic() < deadline and proc.poll() is None:
+            time.sleep(0.2)
+        assert len(steps()) == 2, "both jobs should be running"
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode != 0
+    deadline = time.monotonic() + 10
+    while steps() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert steps() == []
+    # the two fits were killed, not waited for: neither finished, nothing was scored
+    assert not list(runs.glob("fit/*/fit-done.json"))
+    assert not list((tmp_path / "scores").glob("*/*.json"))
+
+
 def test_ablation_refuses_bad_jobs():
     proc = subprocess.run(
         [sys.executable, str(BENCH / "ablation.py"), "--jobs", "0"], capture_output=True, text=True
