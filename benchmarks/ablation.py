@@ -600,6 +600,24 @@ def _seeds(text: str) -> list[int]:
     return seeds
 
 
+def add_study_options(p: argparse.ArgumentParser, results_help: str) -> None:
+    """--seeds, --schedule, --runs and --results: the options the study and its probe share."""
+    p.add_argument("--seeds", type=_seeds, default=[1, 2, 3], help="training seeds (1,2,3)")
+    p.add_argument("--schedule", choices=SCHEDULES, default="main", help="training length (main)")
+    p.add_argument(
+        "--runs",
+        type=Path,
+        default=Path("runs/ablation"),
+        help="fit run folders and the test sets (runs/ablation)",
+    )
+    p.add_argument(
+        "--results",
+        type=Path,
+        default=Path(__file__).resolve().parent / "results" / "ablation",
+        help=results_help,
+    )
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(
         description=__doc__.split("\n\n")[0],
@@ -613,20 +631,9 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=None,
         help="comma-separated (the four Table II arms; the report: every scored arm)",
     )
-    p.add_argument("--seeds", type=_seeds, default=[1, 2, 3], help="training seeds (1,2,3)")
-    p.add_argument("--schedule", choices=SCHEDULES, default="main", help="training length (main)")
-    p.add_argument(
-        "--runs",
-        type=Path,
-        default=Path("runs/ablation"),
-        help="fit run folders and the test sets (runs/ablation)",
-    )
-    p.add_argument(
-        "--results",
-        type=Path,
-        default=Path(__file__).resolve().parent / "results" / "ablation",
-        help="where the per-run score JSONs go, one folder per schedule "
-        "(benchmarks/results/ablation)",
+    add_study_options(
+        p,
+        "where the per-run score JSONs go, one folder per schedule (benchmarks/results/ablation)",
     )
     p.add_argument(
         "--jobs",

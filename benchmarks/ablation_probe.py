@@ -533,26 +533,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         default=list(PROBED_ARMS),
         help="comma-separated (every arm of ablation.py; fairmot: as trained only)",
     )
-    p.add_argument("--seeds", type=ablation._seeds, default=[1, 2, 3], help="seeds (1,2,3)")
-    p.add_argument(
-        "--schedule", choices=ablation.SCHEDULES, default="main", help="training length (main)"
+    ablation.add_study_options(
+        p, "results root: JSONs go to <results>/<schedule>/probe/ (benchmarks/results/ablation)"
     )
     p.add_argument(
         "--tests",
         default="8-scene,night,look-alike",
         help="comma-separated test sets of the schedule (8-scene,night,look-alike)",
-    )
-    p.add_argument(
-        "--runs",
-        type=Path,
-        default=Path("runs/ablation"),
-        help="the ablation's run folders and test sets (runs/ablation)",
-    )
-    p.add_argument(
-        "--results",
-        type=Path,
-        default=Path(__file__).resolve().parent / "results" / "ablation",
-        help="results root: JSONs go to <results>/<schedule>/probe/ (benchmarks/results/ablation)",
     )
     p.add_argument("--report", action="store_true", help="only print the tables of probed runs")
     return p.parse_args(argv)
