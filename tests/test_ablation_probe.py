@@ -55,6 +55,17 @@ def test_interventions_apply_to_the_heads_present(net):
     assert rec.summary() == {}
 
 
+def _same(a, b):
+    """Equal up to float32 rounding: the intervention recomputes the same graph, but
+    another kernel path (thread count, CPU) may sum in another order."""
+    torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-4)
+
+
+def _differs(a, b):
+    """Changed by far more than rounding."""
+    return (a - b).abs().max().item() > 1e-2
+
+
 @torch.no_grad()
 def test_each_intervention_removes_its_part_and_only_while_active(net):
     prev_img, cur_img = _frames()
@@ -66,8 +77,8 @@ def test_each_intervention_removes_its_part_and_only_while_active(net):
     with probe.intervention(net, "descriptor off"):
         _, out = net(prev_img, cur_img)
     psi_only = net.tebm.psi(net.reid(fm))  # ID-hat = psi(ID_t)
-    torch.testing.assert_close(out["id"], psi_only)
-    assert not torch.allclose(out["id"], trained["id"])
+    _same(out["id"], psi_only)
+    assert _differs(out["id"], trained["id"])
 
     with probe.intervention(net, "correlation off"):
         _, out = net(prev_img, cur_img)
@@ -76,17 +87,17 @@ def test_each_intervention_removes_its_part_and_only_while_active(net):
         net.tdrm.SAAN(net.tdrm.pick_and_correlate(prev["hm"], prev["id"], boosted))
     )
     fused = torch.cat((torch.zeros_like(m_hat), fm), dim=1)  # official order [M-hat, FM_t]
-    torch.testing.assert_close(out["hm"], net.det.heatmap(net.tdrm.psi(fused)))
-    assert not torch.allclose(out["hm"], trained["hm"])
+    _same(out["hm"], net.det.heatmap(net.tdrm.psi(fused)))
+    assert _differs(out["hm"], trained["hm"])
 
     with probe.intervention(net, "tdrm bypassed"):
         _, out = net(prev_img, cur_img)
-    torch.testing.assert_close(out["hm"], net.det.heatmap(fm))
-    torch.testing.assert_close(out["id"], trained["id"])  # TEBM untouched
+    _same(out["hm"], net.det.heatmap(fm))
+    _same(out["id"], trained["id"])  # TEBM untouched
 
     _, again = net(prev_img, cur_img)  # hooks gone: as trained
-    torch.testing.assert_close(again["hm"], trained["hm"])
-    torch.testing.assert_close(again["id"], trained["id"])
+    _same(again["hm"], trained["hm"])
+    _same(again["id"], trained["id"])
 
 
 def test_no_temporal_pairs_every_frame_with_itself(net):
