@@ -86,3 +86,49 @@ def check_output_file(path: str | os.PathLike, what: str = "output file") -> Pat
         raise StcmotError(f"{what}: a folder is in the way (expected a file)", file=path)
     check_output_dir(path.parent if str(path.parent) else Path("."), what=what)
     return path
+
+
+@contextlib.contextmanager
+def exclusive_lock(path: str | os.PathLike, on_wait=None) -> Iterator[None]:
+    """Hold an exclusive advisory lock on the file ``path`` (created if missing) for the block.
+
+    Processes (and threads: each call opens its own file) that lock the same path run their
+    blocks one at a time; the lock is released when the block ends or the process dies.
+    ``on_wait`` is called once, before blocking, when another holder has the lock.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+b") as fh:
+        if os.name == "nt":  # pragma: no cover - exercised on Windows only
+            import msvcrt
+
+            fh.seek(0)
+            try:
+                msvcrt.locking(fh.fileno(), msvcrt.LK_NBLCK, 1)
+            except OSError:
+                if on_wait is not None:
+                    on_wait()
+                while True:  # LK_LOCK gives up after 10 s; keep asking
+                    try:
+                        msvcrt.locking(fh.fileno(), msvcrt.LK_LOCK, 1)
+                        break
+                    except OSError:
+                        continue
+            try:
+                yield
+            finally:
+                fh.seek(0)
+                msvcrt.locking(fh.fileno(), msvcrt.LK_UNLCK, 1)
+        else:
+            import fcntl
+
+            try:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                if on_wait is not None:
+                    on_wait()
+                fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(fh.fileno(), fcntl.LOCK_UN)

@@ -45,6 +45,7 @@ __all__ = [
 _GOLDEN = 0.6180339887498949
 _NAME = re.compile(r"synth_\d{4,}")
 _TMP = ".synth-tmp"
+_LOCK = ".synth-lock"  # ensure_synthesized's inter-process lock, inside the data set root
 MIN_SIZE = 64  # px, smallest frame width or height
 # Raised whenever the same config draws different pixels or annotations, so that a cached data
 # set written by an older generator is written again (2: vans and seated people drawn apart
@@ -367,7 +368,7 @@ def ensure_synthesized(
 ) -> bool:
     """Write the data set unless ``out_dir`` already holds exactly this one (a cache).
 
-    * ``out_dir`` missing: generate it.
+    * ``out_dir`` missing or empty: generate it.
     * its ``synth.json`` was written with the same config by this generator version: keep it
       (nothing is read or written).
     * a synthetic data set of another config, or one whose writing was killed (``synth_*``
@@ -375,15 +376,39 @@ def ensure_synthesized(
       deleted and it is generated again, with a :class:`~stcmot.errors.DataWarning`.
     * a folder without ``synth_*`` outputs (a user's own data): kept as it is.
 
+    Processes that ensure the same folder at once (parallel fits of one recipe) take turns
+    under a file lock (``out_dir/.synth-lock``): the first writes the data set, the others wait
+    and then find it written.
+
     Args:
         progress: say so on stderr when it writes (``"bar"``: with a progress bar).
 
     Returns:
         True when the data set was (re)generated.
     """
+    from stcmot._io import exclusive_lock
+
     out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise StcmotError("exists and is not a folder", file=out)
+
+    def waiting() -> None:
+        if progress:
+            print(
+                f"stcmot: waiting for another process that is writing {out}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    if out.is_dir() and not os.access(out, os.W_OK):  # read-only data: nobody writes it
+        return _ensure_locked(out, config, progress)
+    with exclusive_lock(out / _LOCK, on_wait=waiting):
+        return _ensure_locked(out, config, progress)
+
+
+def _ensure_locked(out: Path, config: SynthConfig, progress: bool | str) -> bool:
     wanted = json.loads(json.dumps(asdict(config)))
-    if out.exists():
+    if any(p.name not in (_LOCK, _TMP) for p in out.iterdir()):
         meta = out / "synth.json"
         written = version = None
         if meta.is_file():
@@ -407,7 +432,7 @@ def ensure_synthesized(
             else f"was written by an older generator (version {version}, now {GENERATOR_VERSION})"
         )
         warnings.warn(
-            f"{out}: the synthetic data set {why}: generating it again", DataWarning, stacklevel=2
+            f"{out}: the synthetic data set {why}: generating it again", DataWarning, stacklevel=3
         )
         _remove_previous(out)
     if progress:

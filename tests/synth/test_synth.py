@@ -346,3 +346,35 @@ def test_ensure_synthesized_is_a_cache_keyed_on_the_config(tmp_path):
     (own / "sequences" / "street").mkdir(parents=True)
     assert ensure_synthesized(own, tiny) is False
     assert [p.name for p in (own / "sequences").iterdir()] == ["street"]
+
+
+def _ensure_in_child(root: str, seed: int) -> bool:  # runs in a spawned process
+    from stcmot.synth import SynthConfig, ensure_synthesized
+
+    return ensure_synthesized(root, SynthConfig(sequences=24, frames=4, size=(160, 96), seed=seed))
+
+
+def test_ensure_synthesized_from_parallel_processes_writes_the_data_set_once(tmp_path):
+    """Parallel fits of one recipe share the data cache: one process writes it, the others
+    wait for it and keep it (before the lock, a second writer deleted the first's temp folder)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from stcmot.synth import ensure_synthesized
+
+    root = tmp_path / "train"
+    with ProcessPoolExecutor(3, mp_context=multiprocessing.get_context("spawn")) as pool:
+        wrote = list(pool.map(_ensure_in_child, [str(root)] * 3, [4] * 3))
+    assert sorted(wrote) == [False, False, True]
+    reference = tmp_path / "reference"
+    assert ensure_synthesized(reference, SynthConfig(sequences=24, frames=4, size=(160, 96), seed=4))
+    assert _files(root) == _files(reference)
+    assert not (root / ".synth-tmp").exists()
+
+
+def test_ensure_synthesized_fills_an_empty_folder(tmp_path):
+    from stcmot.synth import ensure_synthesized
+
+    (tmp_path / "train").mkdir()
+    assert ensure_synthesized(tmp_path / "train", SynthConfig(sequences=1, frames=2, size=(96, 64)))
+    assert (tmp_path / "train" / "synth.json").is_file()
