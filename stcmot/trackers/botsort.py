@@ -96,11 +96,19 @@ class BoTSORT(Tracker):
         **options: Any,
     ) -> None:
         if output_box not in ("kalman", "detection"):
-            raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
+            raise StcmotError(
+                f"output_box must be 'kalman' or 'detection', got {output_box!r}",
+                field="output_box",
+            )
         if with_reid not in (None, True, False):
-            raise StcmotError(f"with_reid must be true, false or null, got {with_reid!r}")
+            raise StcmotError(
+                f"with_reid must be true, false or null, got {with_reid!r}", field="with_reid"
+            )
         if not 0.0 <= feature_momentum <= 1.0:
-            raise StcmotError(f"feature_momentum must be in [0, 1], got {feature_momentum}")
+            raise StcmotError(
+                f"feature_momentum must be in [0, 1], got {feature_momentum}",
+                field="feature_momentum",
+            )
         self.track_high_thresh = float(track_high_thresh)
         self.track_low_thresh = float(track_low_thresh)
         self.new_track_thresh = float(new_track_thresh)

@@ -123,7 +123,10 @@ class ByteTrack(Tracker):
         if mode not in _DEFAULTS:
             raise StcmotError(f"bytetrack mode must be 'reid' or 'iou', got {mode!r}", field="mode")
         if output_box not in ("kalman", "detection"):
-            raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
+            raise StcmotError(
+                f"output_box must be 'kalman' or 'detection', got {output_box!r}",
+                field="output_box",
+            )
         given = {
             "track_thresh": track_thresh,
             "low_thresh": low_thresh,
@@ -139,7 +142,9 @@ class ByteTrack(Tracker):
         other = _IOU_ONLY if mode == "reid" else _REID_ONLY
         wrong = [k for k in other if given[k] is not None]
         if wrong:
-            raise StcmotError(f"bytetrack mode={mode!r} has no parameter {', '.join(wrong)}")
+            raise StcmotError(
+                f"bytetrack mode={mode!r} has no parameter {', '.join(wrong)}", field=wrong[0]
+            )
         p = {**_DEFAULTS[mode], **{k: v for k, v in given.items() if v is not None}}
         self.mode = mode
         self.track_thresh = float(p["track_thresh"])

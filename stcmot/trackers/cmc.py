@@ -234,7 +234,9 @@ def make_cmc(cmc) -> CameraMotion | None:
         return None
     if isinstance(cmc, str):
         if cmc not in CMC_METHODS:
-            raise StcmotError(f"cmc must be one of {', '.join(CMC_METHODS)}, got {cmc!r}")
+            raise StcmotError(
+                f"cmc must be one of {', '.join(CMC_METHODS)}, got {cmc!r}", field="cmc"
+            )
         return CameraMotion(cmc)
     if isinstance(cmc, dict):
         import inspect
@@ -258,4 +260,6 @@ def make_cmc(cmc) -> CameraMotion | None:
         return CameraMotion(**cmc)
     if hasattr(cmc, "estimate") and hasattr(cmc, "reset"):
         return cmc
-    raise StcmotError(f"cmc must be 'none', 'sparse', 'ecc' or a CameraMotion, got {cmc!r}")
+    raise StcmotError(
+        f"cmc must be 'none', 'sparse', 'ecc' or a CameraMotion, got {cmc!r}", field="cmc"
+    )

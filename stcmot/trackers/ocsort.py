@@ -155,10 +155,13 @@ class OCSort(Tracker):
     ) -> None:
         if asso_func not in ASSO_FUNCS:
             raise StcmotError(
-                f"ocsort asso_func must be one of {', '.join(ASSO_FUNCS)}, got {asso_func!r}"
+                f"ocsort asso_func must be one of {', '.join(ASSO_FUNCS)}, got {asso_func!r}",
+                field="asso_func",
             )
         if int(delta_t) < 1:
-            raise StcmotError(f"ocsort delta_t must be >= 1 frame, got {delta_t!r}")
+            raise StcmotError(
+                f"ocsort delta_t must be >= 1 frame, got {delta_t!r}", field="delta_t"
+            )
         self.det_thresh = float(det_thresh)
         self.max_age = int(max_age)
         self.min_hits = int(min_hits)

@@ -52,7 +52,10 @@ class Sort(Tracker):
         **options: Any,
     ) -> None:
         if output_box not in ("kalman", "detection"):
-            raise StcmotError(f"output_box must be 'kalman' or 'detection', got {output_box!r}")
+            raise StcmotError(
+                f"output_box must be 'kalman' or 'detection', got {output_box!r}",
+                field="output_box",
+            )
         self.max_age = int(max_age)
         self.min_hits = int(min_hits)
         self.iou_threshold = float(iou_threshold)

@@ -180,3 +180,30 @@ def test_unknown_tracker_name(recipes, capsys, tmp_path):
 def test_unknown_tracker_name_override_names_the_override(recipes, capsys):
     code, _, err = cli(capsys, "print-recipe", "base.yaml", "tracker.name=bytetrak")
     user_error(code, err, "command line (tracker.name=bytetrak): tracker")
+
+
+@pytest.mark.parametrize(
+    ("tracker", "line", "where", "message"),
+    [
+        (
+            "  name: bytetrack\n  output_box: centre\n",
+            4,
+            "tracker.output_box",
+            "output_box must be",
+        ),
+        ("  name: ocsort\n  max_age: 30\n  delta_t: 0\n", 5, "tracker.delta_t", "delta_t must be"),
+        ("  name: botsort\n  feature_momentum: 2\n", 4, "tracker.feature_momentum", "in [0, 1]"),
+        ("  name: sort\n  cmc: sift\n", 4, "tracker.cmc", "cmc must be one of"),
+        (
+            "  name: bytetrack\n  mode: iou\n  gating_threshold: 9\n",
+            5,
+            "tracker.gating_threshold",
+            "mode='iou' has no parameter gating_threshold",
+        ),
+    ],
+)
+def test_tracker_value_errors_name_their_line(recipes, capsys, tracker, line, where, message):
+    """A tracker's own rules (its constructor's) point at the value that breaks them."""
+    name = _write(recipes, "mine.yaml", f"base: base\ntracker:\n{tracker}")
+    code, _, err = cli(capsys, "print-recipe", name)
+    user_error(code, err, f"mine.yaml:{line}: {where}: ", message)
