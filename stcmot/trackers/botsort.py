@@ -14,22 +14,17 @@ import numpy as np
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
 from stcmot.trackers import TRACKERS
-from stcmot.trackers.base import Tracker, Tracks, TrackStore
+from stcmot.trackers._bytefamily import LOST, TRACKED, ByteFamily, normalise
+from stcmot.trackers.base import Tracks, TrackStore
 from stcmot.trackers.cmc import warp_xywh_states
 from stcmot.trackers.kalman import XYWHKalmanFilter, xywh_to_xyxy, xyxy_to_xywh
 from stcmot.trackers.matching import PairwiseIoU, assign, cosine_distance, iou_matrix
 
 __all__ = ["BoTSORT"]
 
-TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
-# Official quirk (as in ByteTrack, docs/trackers.md): a lost track that expires stays in the
-# lost list for one more frame, where stage 1 can still re-find it; one re-found that way is
-# dropped as soon as it is lost again ("blacklisted").
-EXPIRED = 3
-
 
 @TRACKERS.register("botsort")
-class BoTSORT(Tracker):
+class BoTSORT(ByteFamily):
     """BoT-SORT: ByteTrack's score bands, an x, y, w, h Kalman state, CMC, gated appearance.
 
     Stage 1 matches the high-score detections to the tracked and lost tracks on ``1 - IoU *
@@ -74,6 +69,7 @@ class BoTSORT(Tracker):
     """
 
     state_layout = "xywh"
+    to_xyxy = staticmethod(xywh_to_xyxy)
 
     def __init__(
         self,
@@ -180,7 +176,7 @@ class BoTSORT(Tracker):
         emb = None
         if self.with_reid is not False and dets.embeddings is not None and len(high):
             emb = np.zeros((len(dets), dets.embeddings.shape[1]), np.float32)
-            emb[high] = _normalise(dets.embeddings[high])
+            emb[high] = normalise(dets.embeddings[high])
             if pool["feat"].shape[1] != emb.shape[1]:  # first embeddings of this pool
                 pool["feat"] = np.zeros((len(pool), emb.shape[1]), np.float32)
         pool["det"][:] = -1
@@ -234,15 +230,7 @@ class BoTSORT(Tracker):
         new = r_high[u_det]
         new = new[scores[new] >= self.new_track_thresh]
 
-        # Lost tracks not found expire after max_time_lost frames (see EXPIRED).
-        state = pool["state"]
-        lost = state == LOST
-        expire = lost & (state0 == LOST) & (f - pool["frame"] > self.max_time_lost)
-        state[expire] = EXPIRED
-        remove |= (state0 == EXPIRED) & (state == EXPIRED)
-        remove |= tracked0 & lost & pool["blacklisted"]
-        if remove.any():
-            pool.keep(~remove)
+        self._expire(pool, state0, remove)
 
         # New tracks, ids in detection order; confirmed at once only on the first frame.
         if len(new):
@@ -280,23 +268,6 @@ class BoTSORT(Tracker):
             pool["det"][out],
         )
 
-    def _update_matched(self, pool, rows, det_rows, dets, meas):
-        """Kalman update (official ``update`` / ``re_activate``) of pool rows with detections."""
-        if len(rows) == 0:
-            return
-        pool["mean"][rows], pool["cov"][rows] = self.kf.update(
-            pool["mean"][rows], pool["cov"][rows], meas[det_rows]
-        )
-        state = pool["state"]
-        pool["blacklisted"][rows] |= state[rows] == EXPIRED
-        state[rows] = TRACKED
-        pool["activated"][rows] = True
-        pool["score"][rows] = dets.scores[det_rows]
-        pool["cls"][rows] = dets.classes[det_rows]
-        pool["frame"][rows] = self.frame_id
-        pool["det"][rows] = det_rows
-        pool["box"][rows] = dets.boxes[det_rows]
-
     def _update_features(self, pool, rows, *new_parts):
         """The official exponential moving average: ``m * smooth + (1 - m) * new``, then
         re-normalised; a track without an embedding takes the new one."""
@@ -306,29 +277,8 @@ class BoTSORT(Tracker):
         m = self.feature_momentum
         had = pool["has_feat"][rows]
         smooth = np.where(had[:, None], m * pool["feat"][rows] + (1 - m) * new, new)
-        pool["feat"][rows] = _normalise(smooth)
+        pool["feat"][rows] = normalise(smooth)
         pool["has_feat"][rows] = True
-
-    def _remove_duplicates(self, pool: TrackStore) -> np.ndarray:
-        """Tracked and lost tracks with IoU > 0.85: keep the one tracked for longer (official
-        ``remove_duplicate_stracks``; a tie drops the tracked one). Returns the (T, 4) ``x1, y1,
-        x2, y2`` boxes of the tracks kept."""
-        b = xywh_to_xyxy(pool["mean"])
-        state = pool["state"]
-        tracked = (state == TRACKED).nonzero()[0]
-        lost = (state >= LOST).nonzero()[0]
-        if not len(tracked) or not len(lost):
-            return b
-        r, c, _ = PairwiseIoU(b[tracked], b[lost], plus_one=self.iou_plus_one).candidates(0.15)
-        if not len(r):
-            return b
-        p, q = tracked[r], lost[c]
-        age = pool["frame"] - pool["start"]
-        drop = np.where(age[p] > age[q], q, p)
-        keep = np.ones(len(pool), bool)
-        keep[drop] = False
-        pool.keep(keep)
-        return b[keep]
 
 
 class _Stages:
@@ -369,8 +319,3 @@ class _Stages:
             return np.minimum(motion, looks)
 
         return assign(block, thresh, (len(rows), len(cols)))
-
-
-def _normalise(x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, dtype=np.float64)  # the norm of a large float32 vector overflows float32
-    return (x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)).astype(np.float32)

@@ -13,20 +13,13 @@ import numpy as np
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
 from stcmot.trackers import TRACKERS
-from stcmot.trackers.base import Tracker, Tracks, TrackStore
+from stcmot.trackers._bytefamily import LOST, TRACKED, ByteFamily, normalise
+from stcmot.trackers.base import Tracks, TrackStore
 from stcmot.trackers.cmc import warp_states
 from stcmot.trackers.kalman import XYAHKalmanFilter, xyah_to_xyxy, xyxy_to_xyah
 from stcmot.trackers.matching import PairwiseIoU, assign, cosine_distance
 
 __all__ = ["ByteTrack"]
-
-TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
-# Official quirk, kept for identical tracks: a lost track that expires is marked removed but
-# stays in the lost list for one more frame (``lost_stracks`` is filtered against the removed
-# list *before* this frame's removals are added), so it can still be re-found in stage 1 of the
-# next frame and counts as lost in the duplicate check. A track re-found that way is in the
-# removed list for good: the next time it is lost it is dropped at once.
-EXPIRED = 3
 
 # Defaults per mode. iou: ifzhang/ByteTrack BYTETracker and its demo arguments; reid: the STCMOT
 # (= FairMOT/MCMOT byte) tracker, the cascade of the official multitracker_byte.py (its steps and
@@ -57,7 +50,7 @@ _IOU_ONLY = ("mot20",)
 
 
 @TRACKERS.register("bytetrack")
-class ByteTrack(Tracker):
+class ByteTrack(ByteFamily):
     """ByteTrack association with a high and a low score band (two modes).
 
     ``mode="reid"`` (default) is the STCMOT tracker: stage 1 matches high-score detections to
@@ -97,6 +90,8 @@ class ByteTrack(Tracker):
         **options: the options every tracker has (``per_class``, ``cmc``, ``min_box_area``,
             ``max_aspect_ratio``, ``class_vote``): :class:`~stcmot.trackers.TrackerOptions`.
     """
+
+    to_xyxy = staticmethod(xyah_to_xyxy)
 
     def __init__(
         self,
@@ -204,25 +199,13 @@ class ByteTrack(Tracker):
         )
 
     def _update_matched(self, pool, rows, det_rows, dets, meas):
-        """Kalman update (ByteTrack ``update``/``re_activate``) of pool rows with detections."""
-        if len(rows) == 0:
-            return
-        pool["mean"][rows], pool["cov"][rows] = self.kf.update(
-            pool["mean"][rows], pool["cov"][rows], meas[det_rows]
-        )
-        state = pool["state"]
-        pool["blacklisted"][rows] |= state[rows] == EXPIRED
-        state[rows] = TRACKED
-        pool["activated"][rows] = True
-        pool["score"][rows] = dets.scores[det_rows]
-        pool["cls"][rows] = dets.classes[det_rows]
-        pool["frame"][rows] = self.frame_id
-        pool["det"][rows] = det_rows
-        pool["box"][rows] = dets.boxes[det_rows]
-        if self.mode == "reid":
-            new = _normalise(dets.embeddings[det_rows])
+        """Kalman update (ByteTrack ``update``/``re_activate``) of pool rows with detections;
+        reid mode also smooths their embeddings."""
+        super()._update_matched(pool, rows, det_rows, dets, meas)
+        if self.mode == "reid" and len(rows):
+            new = normalise(dets.embeddings[det_rows])
             m = self.feature_momentum
-            pool["feat"][rows] = _normalise(m * pool["feat"][rows] + (1 - m) * new)
+            pool["feat"][rows] = normalise(m * pool["feat"][rows] + (1 - m) * new)
 
     def _step(self, pool: TrackStore, dets: Detections, warp: np.ndarray | None) -> Tracks:
         f = self.frame_id
@@ -315,23 +298,14 @@ class ByteTrack(Tracker):
         new = r_high[u_det]
         new = new[scores[new] >= self.new_track_thresh]
 
-        # Lost tracks (lost before this frame and not found) expire after max_time_lost frames;
-        # expired ones not re-found go now, and re-found expired ones go as soon as lost again.
-        state = pool["state"]
-        lost = state == LOST
-        expire = lost & (state0 == LOST) & (f - pool["frame"] > self.max_time_lost)
-        state[expire] = EXPIRED
-        remove |= (state0 == EXPIRED) & (state == EXPIRED)
-        remove |= tracked0 & lost & pool["blacklisted"]
-        if remove.any():
-            pool.keep(~remove)
+        self._expire(pool, state0, remove)
 
         # New tracks, ids in detection order; reported at once only on the first frame.
         if len(new):
             mean, cov = self.kf.initiate(meas[new])
             k = len(new)
             feat = (
-                _normalise(dets.embeddings[new])
+                normalise(dets.embeddings[new])
                 if self.mode == "reid"
                 else np.zeros((k, pool["feat"].shape[1]), np.float32)
             )
@@ -379,29 +353,3 @@ class ByteTrack(Tracker):
             return cost
 
         return block
-
-    def _remove_duplicates(self, pool: TrackStore) -> np.ndarray:
-        """Tracked and lost tracks with IoU > 0.85: keep the one tracked for longer (official
-        ``remove_duplicate_stracks``; a tie drops the tracked one). Returns the (T, 4) ``x1, y1,
-        x2, y2`` boxes of the states kept."""
-        b = xyah_to_xyxy(pool["mean"])
-        state = pool["state"]
-        tracked = (state == TRACKED).nonzero()[0]
-        lost = (state >= LOST).nonzero()[0]
-        if not len(tracked) or not len(lost):
-            return b
-        r, c, _ = PairwiseIoU(b[tracked], b[lost], plus_one=self.iou_plus_one).candidates(0.15)
-        if not len(r):
-            return b
-        p, q = tracked[r], lost[c]
-        age = pool["frame"] - pool["start"]
-        drop = np.where(age[p] > age[q], q, p)
-        keep = np.ones(len(pool), bool)
-        keep[drop] = False
-        pool.keep(keep)
-        return b[keep]
-
-
-def _normalise(x: np.ndarray) -> np.ndarray:
-    x = np.asarray(x, dtype=np.float64)  # the norm of a large float32 vector overflows float32
-    return (x / np.maximum(np.linalg.norm(x, axis=1, keepdims=True), 1e-12)).astype(np.float32)
