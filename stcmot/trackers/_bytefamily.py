@@ -7,11 +7,10 @@ Each tracker keeps its own cascade (``_step``) and pool columns; the pools hold 
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import numpy as np
 
 from stcmot.trackers.base import Tracker, TrackStore
+from stcmot.trackers.kalman import xyah_to_xyxy, xywh_to_xyxy
 from stcmot.trackers.matching import PairwiseIoU
 
 TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
@@ -21,13 +20,12 @@ TRACKED, LOST = 1, 2  # removed tracks are deleted from the pool
 # next frame and counts as lost in the duplicate check. A track re-found that way is in the
 # removed list for good ("blacklisted"): the next time it is lost it is dropped at once.
 EXPIRED = 3
+_TO_XYXY = {"xyah": xyah_to_xyxy, "xywh": xywh_to_xyxy}  # Kalman means -> x1, y1, x2, y2
 
 
 class ByteFamily(Tracker):
-    """Base of the ByteTrack-style trackers: ``to_xyxy`` turns the pool's Kalman means into
-    ``x1, y1, x2, y2`` boxes (the state layout's), ``kf`` is the Kalman filter."""
-
-    to_xyxy: Callable[[np.ndarray], np.ndarray]
+    """Base of the ByteTrack-style trackers: ``kf`` is the Kalman filter, ``state_layout``
+    (``"xyah"`` or ``"xywh"``) its state, which gives the boxes of the duplicate check."""
 
     def _update_matched(self, pool, rows, det_rows, dets, meas) -> None:
         """Kalman update (official ``update`` / ``re_activate``) of pool rows with detections."""
@@ -64,7 +62,7 @@ class ByteFamily(Tracker):
         """Tracked and lost tracks with IoU > 0.85: keep the one tracked for longer (official
         ``remove_duplicate_stracks``; a tie drops the tracked one). Returns the (T, 4) ``x1, y1,
         x2, y2`` boxes of the tracks kept."""
-        b = type(self).to_xyxy(pool["mean"])
+        b = _TO_XYXY[self.state_layout](pool["mean"])
         state = pool["state"]
         tracked = (state == TRACKED).nonzero()[0]
         lost = (state >= LOST).nonzero()[0]

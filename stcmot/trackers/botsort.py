@@ -69,7 +69,6 @@ class BoTSORT(ByteFamily):
     """
 
     state_layout = "xywh"
-    to_xyxy = staticmethod(xywh_to_xyxy)
 
     def __init__(
         self,

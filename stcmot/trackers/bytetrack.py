@@ -91,8 +91,6 @@ class ByteTrack(ByteFamily):
             ``max_aspect_ratio``, ``class_vote``): :class:`~stcmot.trackers.TrackerOptions`.
     """
 
-    to_xyxy = staticmethod(xyah_to_xyxy)
-
     def __init__(
         self,
         mode: str = "reid",

@@ -367,7 +367,9 @@ def test_ensure_synthesized_from_parallel_processes_writes_the_data_set_once(tmp
         wrote = list(pool.map(_ensure_in_child, [str(root)] * 3, [4] * 3))
     assert sorted(wrote) == [False, False, True]
     reference = tmp_path / "reference"
-    assert ensure_synthesized(reference, SynthConfig(sequences=24, frames=4, size=(160, 96), seed=4))
+    assert ensure_synthesized(
+        reference, SynthConfig(sequences=24, frames=4, size=(160, 96), seed=4)
+    )
     assert _files(root) == _files(reference)
     assert not (root / ".synth-tmp").exists()
 
@@ -378,3 +380,30 @@ def test_ensure_synthesized_fills_an_empty_folder(tmp_path):
     (tmp_path / "train").mkdir()
     assert ensure_synthesized(tmp_path / "train", SynthConfig(sequences=1, frames=2, size=(96, 64)))
     assert (tmp_path / "train" / "synth.json").is_file()
+
+
+def test_ensure_synthesized_waits_while_another_holder_has_the_lock(tmp_path, capsys):
+    """Deterministic companion of the parallel test: while the lock is held, ensure_synthesized
+    neither reads nor writes; it says it waits, then writes once the lock is released."""
+    import threading
+
+    from stcmot._io import exclusive_lock
+    from stcmot.synth import ensure_synthesized
+
+    root = tmp_path / "train"
+    result = []
+    with exclusive_lock(root / ".synth-lock"):
+        worker = threading.Thread(
+            target=lambda: result.append(
+                ensure_synthesized(
+                    root, SynthConfig(sequences=1, frames=2, size=(96, 64)), progress=True
+                )
+            )
+        )
+        worker.start()
+        worker.join(timeout=1.0)
+        assert worker.is_alive() and not result  # blocked on the lock
+        assert [p.name for p in root.iterdir()] == [".synth-lock"]  # nothing written meanwhile
+    worker.join(timeout=60)
+    assert result == [True] and (root / "synth.json").is_file()
+    assert "waiting for another process that is writing" in capsys.readouterr().err
