@@ -1,14 +1,18 @@
 """Tensor operations shared by the heads, the network, decode and the losses.
 
 Gathering maps at object centres (:func:`gather_at`, and :func:`branch_at`, a head branch
-computed only there), peak NMS on heatmaps (:func:`peak_nms`, :func:`max_pool3x3`), and TDRM's
+computed only there), peak NMS on heatmaps (:func:`peak_nms`, :func:`max_pool3x3`), TDRM's
 pick-up of previous-frame embeddings and their correlation with the current ReID map
-(:func:`pick_up`, :func:`correlate`). Shapes are in each docstring.
+(:func:`pick_up`, :func:`correlate`), and :func:`full_precision` for the few computations
+that must not run in 16 bits under autocast. Shapes are in each docstring.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+import contextlib
+import functools
+from collections.abc import Callable
+from typing import NamedTuple, TypeVar
 
 import torch
 from torch import Tensor, nn
@@ -24,7 +28,43 @@ __all__ = [
     "Picks",
     "pick_up",
     "correlate",
+    "full_precision",
 ]
+
+_F = TypeVar("_F", bound=Callable)
+_AUTOCAST_DEVICES = ("cpu", "cuda", "xpu", "mps")
+
+
+def full_precision(fn: _F) -> _F:
+    """Run ``fn`` in float32 when it is called under autocast (bf16 or fp16 mixed precision).
+
+    Autocast is switched off inside ``fn`` and its floating-point tensor arguments are cast
+    to float32; its parameters are float32 already, so everything it computes is. Outside
+    autocast this changes nothing (``.float()`` of a float32 tensor is the tensor itself, so
+    fp32 training, exported graphs and the official equivalence stay exactly as they were).
+
+    For the few computations whose numerics 16 bits break (docs/training.md, "Mixed
+    precision"): TEBM's channel descriptor, whose per-device BatchNorm over 2 samples divides by
+    the difference of two aggregates that bf16 rounds to equal. The caller's next autocast op
+    casts the float32 result back down.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        with contextlib.ExitStack() as stack:
+            for device in _AUTOCAST_DEVICES:
+                try:
+                    enabled = torch.is_autocast_enabled(device)
+                except (TypeError, RuntimeError):  # a torch without this device's autocast
+                    continue
+                if enabled:
+                    stack.enter_context(torch.autocast(device, enabled=False))
+            args = tuple(
+                a.float() if isinstance(a, Tensor) and a.is_floating_point() else a for a in args
+            )
+            return fn(*args, **kwargs)
+
+    return wrapper  # type: ignore[return-value]
 
 
 def gather_at(maps: Tensor, ind: Tensor) -> Tensor:

@@ -11,7 +11,7 @@ from torch.nn import functional as F
 from stcmot.errors import StcmotError
 from stcmot.heads import HEADS
 from stcmot.heads.blocks import LayerNorm2d, check_variant
-from stcmot.ops import max_pool3x3
+from stcmot.ops import full_precision, max_pool3x3
 
 __all__ = ["TEBM"]
 
@@ -144,8 +144,22 @@ class TEBM(nn.Module):
                     "descriptor BatchNorm normalises one value per sample over the batch); use "
                     "a larger per-device batch, eval mode, or variant 'paper'"
                 )
+        w_s = self.channel_descriptor(prev_id, cur_id)  # (B, D, 1, 1), no gate (as both sources)
+        return self.c_attention(cur_id * w_s + cur_id)  # Eq. (3)
+
+    @full_precision
+    def channel_descriptor(self, prev_id: Tensor, cur_id: Tensor) -> Tensor:
+        """W_s of Eq. (2): the aggregate of both frames through ``W`` (conv + norm), (B, D, 1, 1).
+
+        Always float32, also under bf16 / fp16 autocast: at a per-device batch of 2 the
+        official BatchNorm divides by half the difference of the two samples' values, which
+        bf16 rounds to exactly 0 in some channel every few dozen steps; the gradient then came
+        back multiplied by gamma / sqrt(eps) (a 1e4 spike into the ReID head and backbone that
+        froze Adam's steps: issue 24). The aggregate, a sum over H*W positions, would also
+        overflow fp16. Nothing changes in fp32.
+        """
+        if self.variant == "official":
             aggregated = self._aggregate_official(prev_id, cur_id)
         else:
             aggregated = self._aggregate_paper(prev_id, cur_id)
-        w_s = self.W(aggregated)  # (B, D, 1, 1) channel descriptor, no gate (as both sources)
-        return self.c_attention(cur_id * w_s + cur_id)  # Eq. (3)
+        return self.W(aggregated)

@@ -253,3 +253,56 @@ def test_without_boost_it_is_psi_alone(variant: str) -> None:
         assert torch.equal(out, plain(torch.zeros_like(prev), cur))
     # batch 1 in training is fine without the descriptor BatchNorm
     assert plain(prev[:1], cur[:1]).shape == (1, D, H, W)
+
+
+# -- mixed precision -------------------------------------------------------------------------
+def _close_pair(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """A batch of 2 ReID maps (D = 64, a 20 x 32 map) whose two samples are alike, as two
+    frames of mostly background are: sample 2 is sample 1 changed by 1e-3. Their descriptor
+    aggregates then differ in the third significant digit, below bf16's resolution (2^-8)."""
+    g = torch.Generator().manual_seed(seed)
+    prev = torch.randn(1, 64, 20, 32, generator=g) + 1.0  # a shared background component
+    cur = prev + 0.3 * torch.randn(1, 64, 20, 32, generator=g)
+    wiggle = 1e-3 * torch.randn(2, 64, 20, 32, generator=g)
+    return prev.expand(2, -1, -1, -1) + wiggle, cur.expand(2, -1, -1, -1) + wiggle
+
+
+@pytest.mark.parametrize("variant", ["official", "paper"])
+def test_bf16_autocast_gives_the_fp32_gradient_at_batch_2(variant):
+    """At a per-device batch of 2 the official descriptor's BatchNorm normalises each channel
+    by half the difference of the two samples' values. bf16 rounded two close values to the
+    same number, the variance to 0, and the gradient came back multiplied by
+    gamma / sqrt(eps): in training, spikes of 1e4 into the ReID head and the backbone, after
+    which Adam's steps froze and the synthetic recipe in bf16-mixed did not learn to detect
+    (issue 24). The descriptor runs in float32 under autocast: bf16 gives fp32's gradient, up
+    to the bf16 rounding of psi's convolutions."""
+    torch.manual_seed(0)
+    tebm = TEBM(dim=64, variant=variant).train()
+    with torch.no_grad():  # a trained descriptor: the zero-initialised norm has grown
+        tebm.W[1].weight.fill_(0.5)
+        tebm.W[1].bias.fill_(0.1)
+    prev, cur = _close_pair(3)
+    weight = torch.randn(2, 64, 20, 32, generator=torch.Generator().manual_seed(4))
+
+    def grad(autocast: bool) -> torch.Tensor:
+        x = cur.clone().requires_grad_()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+            out = tebm(prev, x)
+        (out.float() * weight).sum().backward()
+        return x.grad
+
+    exact, mixed = grad(False), grad(True)
+    assert torch.isfinite(mixed).all()
+    assert (mixed - exact).norm() / exact.norm() < 0.05
+
+
+def test_descriptor_is_float32_under_autocast_and_unchanged_without():
+    tebm = TEBM(dim=64).train()
+    prev, cur = _close_pair(5)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        w_s = tebm.channel_descriptor(prev, cur)
+        assert torch.is_autocast_enabled("cpu")  # switched off inside only
+    assert w_s.dtype == torch.float32 and w_s.shape == (2, 64, 1, 1)
+    # outside autocast, exactly the plain computation
+    plain = tebm.W(tebm._aggregate_official(prev, cur))
+    assert torch.equal(tebm.channel_descriptor(prev, cur), plain)
