@@ -22,7 +22,15 @@ from lightning.pytorch.callbacks import Checkpoint, WeightAveraging
 
 from stcmot._io import atomic_write
 
-__all__ = ["AtomicCheckpointIO", "SaveLast", "EMA", "ema_average", "ValidationTracking"]
+__all__ = [
+    "AtomicCheckpointIO",
+    "SaveLast",
+    "EMA",
+    "ema_average",
+    "ValidationTracking",
+    "ValidationSummary",
+    "LearningCheck",
+]
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -223,3 +231,112 @@ class ValidationSummary(L.Callback):
             import sys
 
             print(line, file=sys.stderr, flush=True)
+
+
+class LearningCheck(L.Callback):
+    """Say so, in one warning line, when a fit is not learning to detect.
+
+    Checked after each validation (and at the end of a fit that never validated):
+
+    - **F1 at 0**: the validation detection F1 (``val/f1``) is 0, no detection above the
+      validation threshold matched a box;
+    - **a flat heatmap loss**: the mean ``train/hm`` since the previous check is at least
+      ``plateau`` (85 %) of its mean over the first ``first_steps`` training steps, while the
+      validation F1 (if any) is below 5 %. (The first steps' drop, when the network learns
+      the background prior, is left out of the comparison on purpose: after it a network that
+      detects nothing stays flat, one that learns keeps falling: 3.1 to 1.4 in the synthetic
+      recipe's first epoch.)
+
+    The warning is a :class:`~stcmot.errors.TrainingWarning` (``stcmot: warning:`` at the CLI)
+    naming the numbers and docs/troubleshooting.md, "A fit that does not learn". It is given
+    once when first found and once more at the end of the fit if the last check still finds
+    it. Its state (the first steps' mean) is saved in checkpoints, so a resumed run compares
+    with the same start. Rank zero only.
+
+    Args:
+        first_steps: training steps whose mean heatmap loss is the reference.
+        plateau: the share of that reference at or above which the loss counts as flat.
+    """
+
+    DOC = "docs/troubleshooting.md, 'A fit that does not learn'"
+
+    def __init__(self, first_steps: int = 50, plateau: float = 0.85) -> None:
+        self.first_steps = int(first_steps)
+        self.plateau = float(plateau)
+        self.first: list[float] = []  # train/hm of the first steps
+        self.since: list[float] = []  # train/hm after them, since the previous check
+        self.since_epoch = 0  # the first epoch of ``since``
+        self.warned = False
+        self.last_message: str | None = None
+        self.checks = 0
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"first": list(self.first), "warned": self.warned}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.first = [float(v) for v in state_dict.get("first", [])]
+        self.warned = bool(state_dict.get("warned", False))
+
+    def on_train_epoch_start(self, trainer, pl_module) -> None:
+        if not self.since:
+            self.since_epoch = trainer.current_epoch
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        value = trainer.callback_metrics.get("train/hm")
+        if value is None:
+            return
+        value = float(value)
+        if not np.isfinite(value):
+            return
+        (self.first if len(self.first) < self.first_steps else self.since).append(value)
+
+    def message(self, epoch: int, f1: float | None) -> str | None:
+        """The warning for the state after ``epoch`` (validation F1 ``f1`` or None), or None."""
+        facts = []
+        if f1 is not None and f1 <= 0.0:
+            facts.append(f"validation F1 is 0.0 % after epoch {epoch}")
+        if len(self.first) == self.first_steps and self.since and (f1 is None or f1 < 0.05):
+            start, now = float(np.mean(self.first)), float(np.mean(self.since))
+            if now >= self.plateau * start:
+                epochs = (
+                    f"epoch {epoch}"
+                    if self.since_epoch >= epoch
+                    else f"epochs {self.since_epoch}-{epoch}"
+                )
+                facts.append(
+                    f"train/hm is {now:.2f} over {epochs}, {100 * now / start:.0f} % of its "
+                    f"{start:.2f} in the first {self.first_steps} steps"
+                )
+        if not facts:
+            return None
+        return (
+            f"the network is not learning to detect: {'; '.join(facts)}. Train longer if the "
+            "run is short; else try trainer.precision=32-true, a lower optim.lr or a larger "
+            f"data.batch_size, and check the labels ({self.DOC})"
+        )
+
+    def _check(self, trainer, f1: float | None) -> None:
+        self.checks += 1
+        self.last_message = self.message(trainer.current_epoch, f1)
+        self.since = []
+        if self.last_message and not self.warned and trainer.is_global_zero:
+            from stcmot.errors import TrainingWarning
+
+            self.warned = True
+            warnings.warn(self.last_message, TrainingWarning, stacklevel=2)
+
+    def on_validation_end(self, trainer, pl_module) -> None:
+        if trainer.sanity_checking:
+            return
+        f1 = trainer.callback_metrics.get("val/f1")
+        self._check(trainer, None if f1 is None else float(f1))
+
+    def on_train_end(self, trainer, pl_module) -> None:
+        if self.checks == 0:  # never validated: the heatmap loss alone
+            self._check(trainer, None)
+        elif self.last_message and self.checks > 1 and trainer.is_global_zero:
+            from stcmot.errors import TrainingWarning
+
+            warnings.warn(
+                f"at the end of the fit, {self.last_message}", TrainingWarning, stacklevel=2
+            )

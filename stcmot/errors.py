@@ -66,6 +66,11 @@ class DataWarning(UserWarning):
     (an empty annotation file, ...). The CLI shows it as one ``stcmot: warning:`` line."""
 
 
+class TrainingWarning(UserWarning):
+    """A fit that is probably not learning (validation F1 at 0, a heatmap loss that stays where
+    it started). The CLI shows it as one ``stcmot: warning:`` line."""
+
+
 class RegistryError(StcmotError, KeyError):
     """An unknown or duplicate plugin name."""
 

@@ -94,7 +94,13 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
     )
 
     from stcmot._framework import quiet
-    from stcmot.callbacks import EMA, AtomicCheckpointIO, SaveLast, ValidationSummary
+    from stcmot.callbacks import (
+        EMA,
+        AtomicCheckpointIO,
+        LearningCheck,
+        SaveLast,
+        ValidationSummary,
+    )
 
     quiet()
 
@@ -145,6 +151,8 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
     if tracking is not None:
         callbacks.append(tracking)
     callbacks.append(ValidationSummary())  # one line per validation on stderr
+    if fitting:  # one warning line when the network is not learning to detect
+        callbacks.append(LearningCheck())
     if fitting and cfg.optim.get("ema_decay"):
         # after the tracking callback: its validation tracking runs with the averaged weights,
         # which this one swaps out again at the end of the validation epoch

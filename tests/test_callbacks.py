@@ -7,7 +7,7 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
-from stcmot.callbacks import EMA, AtomicCheckpointIO, SaveLast, ValidationTracking
+from stcmot.callbacks import EMA, AtomicCheckpointIO, LearningCheck, SaveLast, ValidationTracking
 
 
 class Toy(L.LightningModule):
@@ -93,3 +93,43 @@ def test_validation_tracking_from_recipe():
     assert [e for e in range(10) if last_only._due(e, last=9)] == [9]
     with pytest.raises(ValueError, match="every_n_epochs"):
         ValidationTracking("v", {"name": "sort"}, categories=[1], every_n_epochs=-1)
+
+
+# -- LearningCheck ----------------------------------------------------------------------------
+def _check(first: float, since: float, steps: int = 50) -> LearningCheck:
+    check = LearningCheck(first_steps=steps)
+    check.first = [first] * steps
+    check.since = [since] * 20
+    return check
+
+
+def test_learning_check_finds_a_flat_heatmap_loss_and_an_f1_of_zero():
+    # the failing bf16 run of issue 24: 3.16 in the first 50 steps, 2.98 later, F1 0
+    message = _check(3.16, 2.98).message(3, 0.0)
+    assert "validation F1 is 0.0 % after epoch 3" in message
+    assert "train/hm is 2.98 over epoch" in message and "94 % of its 3.16" in message
+    assert "trainer.precision=32-true" in message and "troubleshooting.md" in message
+    # flat, not yet validated
+    assert "94 %" in _check(3.16, 2.98).message(0, None)
+    # an F1 of 0 alone (a short run of a network that learns)
+    only_f1 = _check(3.1, 1.4).message(0, 0.0)
+    assert "F1 is 0.0 %" in only_f1 and "train/hm" not in only_f1
+
+
+def test_learning_check_is_quiet_when_the_network_learns():
+    assert _check(3.1, 1.4).message(3, 0.45) is None  # fp32 of the synthetic recipe
+    assert _check(3.1, 1.4).message(0, None) is None
+    # a fine-tuned network starts low and stays there: it detects, so the flat loss is fine
+    assert _check(1.2, 1.15).message(3, 0.5) is None
+    # not enough steps for a reference yet
+    short = LearningCheck(first_steps=50)
+    short.first, short.since = [3.0] * 10, []
+    assert short.message(0, None) is None
+
+
+def test_learning_check_keeps_its_reference_in_checkpoints():
+    check = _check(3.0, 2.9)
+    check.warned = True
+    restored = LearningCheck(first_steps=50)
+    restored.load_state_dict(check.state_dict())
+    assert restored.first == check.first and restored.warned

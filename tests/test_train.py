@@ -391,6 +391,29 @@ def load_sequences_first(root):
     return load_sequences(root)[0]
 
 
+def test_a_fit_that_does_not_learn_says_so_in_one_line(tmp_path, capsys):
+    """A network that cannot learn (a learning rate of 1e-9) ends with a flat heatmap loss and
+    F1 0: `stcmot fit` says so in one warning line with the numbers and where to read on."""
+    overrides = (
+        "optim.lr=1e-9",
+        "trainer.max_epochs=12",  # 72 steps: the first 50 are the reference
+        "trainer.limit_train_batches=null",
+        "trainer.check_val_every_n_epoch=12",
+        "trainer.log_every_n_steps=5",
+        "eval.track_every_n_epochs=-1",
+    )
+    assert main(_args(tmp_path, *overrides)) == 0
+    lines = [
+        line
+        for line in capsys.readouterr().err.splitlines()
+        if line.startswith("stcmot: warning: the network is not learning")
+    ]
+    assert len(lines) == 1, lines
+    assert "validation F1 is 0.0 % after epoch 11" in lines[0]
+    assert "train/hm is" in lines[0] and "in the first 50 steps" in lines[0]
+    assert "docs/troubleshooting.md" in lines[0]
+
+
 def test_nonfinite_loss_stops_or_skips(tmp_path):
     from omegaconf import OmegaConf
 
