@@ -306,3 +306,24 @@ def test_descriptor_is_float32_under_autocast_and_unchanged_without():
     # outside autocast, exactly the plain computation
     plain = tebm.W(tebm._aggregate_official(prev, cur))
     assert torch.equal(tebm.channel_descriptor(prev, cur), plain)
+
+
+def test_fp16_autocast_does_not_overflow_the_aggregate():
+    """The aggregate sums H*W products of D-sums: about 6.5e5 for a 40 x 64 map of entries
+    near 1, above fp16's largest number (65504). Computed in fp16 (a GPU's 16-mixed) it was
+    inf and the output NaN; the descriptor's float32 keeps it finite and equal to fp32's."""
+    g = torch.Generator().manual_seed(0)
+    prev = torch.randn(2, 64, 40, 64, generator=g) + 1.0
+    cur = prev + 0.3 * torch.randn(2, 64, 40, 64, generator=g)
+    tebm = TEBM(dim=64).train()
+    with torch.no_grad():
+        tebm.W[1].weight.fill_(0.5)
+    with torch.autocast("cpu", dtype=torch.float16):
+        assert not torch.isfinite(tebm._aggregate_official(prev, cur)).all()  # fp16 overflows
+        w_s = tebm.channel_descriptor(prev, cur)
+        out = tebm(prev, cur)
+    assert torch.isfinite(out).all()
+    exact = tebm.channel_descriptor(prev, cur)
+    assert torch.allclose(w_s, exact, rtol=1e-4, atol=1e-4)
+    ref = tebm(prev, cur)
+    assert ((out.float() - ref).norm() / ref.norm()) < 0.01
