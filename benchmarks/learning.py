@@ -21,8 +21,9 @@ For each precision it runs ``stcmot fit --recipe R`` (a real command, in its own
 2. per precision: wall time, the final training heatmap losses (mean over the last fifth of
    the logged steps, frame t and frame t-1), the validation heatmap loss and detection F1 /
    mAP50 of the last epoch, and each one's ratio or difference to fp32, with the goals: every
-   precision within 10 % of fp32's heatmap loss (the validation one where there is a
-   validation split) and within 2 points of its validation F1.
+   precision within 10 % of fp32's final training heatmap loss (both frames) and within 2
+   points of its validation F1. (After 2 epochs F1 still climbs fast: one seed's F1 moves by a
+   few points between equivalent runs, so judge the F1 goal over ``--seed`` values.)
 
 ``--json`` writes the same numbers (and the curves) for scripts and the test suite. Exit status
 0 whatever the verdicts (it measures; tests/test_learning.py decides).
@@ -133,20 +134,25 @@ def summarise(run: Path, wall_s: float) -> dict:
 
 
 def compare(results: dict[str, dict]) -> None:
-    """Add each precision's ratios / differences to fp32 and the verdicts, in place."""
+    """Add each precision's ratios / differences to fp32 and the verdicts, in place.
+
+    The heatmap goal is taken on the final training losses of both frames (``train/hm +
+    train/pre_hm``, the last fifth of the steps): many more samples than a small validation
+    split, and what a precision that does not learn leaves high (1.5x fp32's on the tiny
+    schedule before the fix of issue 24).
+    """
     base = results.get(FP32)
     for r in results.values():
         if base is None:
-            r.update(hm_ratio=math.nan, f1_delta=math.nan, hm_ok=None, f1_ok=None)
+            r.update(train_hm_ratio=math.nan, val_hm_ratio=math.nan, f1_delta=math.nan)
+            r.update(hm_ok=None, f1_ok=None)
             continue
-        key = "val_hm" if not math.isnan(base["val_hm"]) else "final_hm"
-        r["hm_basis"] = key
-        r["hm_ratio"] = r[key] / base[key]
         r["train_hm_ratio"] = (r["final_hm"] + r["final_pre_hm"]) / (
             base["final_hm"] + base["final_pre_hm"]
         )
+        r["val_hm_ratio"] = r["val_hm"] / base["val_hm"]
         r["f1_delta"] = r["val_f1"] - base["val_f1"]
-        r["hm_ok"] = bool(r["hm_ratio"] <= HM_GOAL)
+        r["hm_ok"] = bool(r["train_hm_ratio"] <= HM_GOAL)
         r["f1_ok"] = None if math.isnan(r["f1_delta"]) else bool(r["f1_delta"] >= -F1_GOAL)
 
 
@@ -177,8 +183,9 @@ def summary_table(results: dict[str, dict]) -> str:
                 r["steps"],
                 r["final_hm"],
                 r["final_pre_hm"],
+                f"{r['train_hm_ratio']:.3f}",
                 r["val_hm"],
-                f"{r['hm_ratio']:.3f}",
+                f"{r['val_hm_ratio']:.3f}",
                 _pct(r["val_f1"]),
                 "-" if math.isnan(r["f1_delta"]) else f"{100 * r['f1_delta']:+.1f}",
                 _pct(r["val_map50"]),
@@ -193,8 +200,9 @@ def summary_table(results: dict[str, dict]) -> str:
             "steps",
             "train/hm",
             "train/pre_hm",
+            "train hm / fp32",
             "val/hm",
-            "hm / fp32",
+            "val hm / fp32",
             "val F1 %",
             "F1 - fp32 (pts)",
             "val mAP50 %",
@@ -204,7 +212,7 @@ def summary_table(results: dict[str, dict]) -> str:
         rows,
         title=(
             f"Final numbers (train: mean of the last {round(100 * LAST)} % of logged steps; "
-            "val: the last validation; hm / fp32 of val/hm, of train/hm without a val split)"
+            "train hm / fp32: of train/hm + train/pre_hm, the goal's; val: the last validation)"
         ),
     )
 
