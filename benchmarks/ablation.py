@@ -79,6 +79,12 @@ ARMS = {
     # controls, not Table II rows (run with --arms): TEBM's paper variant; psi without boosting
     "tebm-paper": "synthetic-tebm-paper",
     "tebm-psi": "synthetic-tebm-psi",
+    # second round, one repair each (docs/variants.md, "Repairs"), and the batch regime
+    "tebm-ln": "synthetic-tebm-ln",
+    "tebm-out": "synthetic-tebm-out",
+    "tdrm-cos": "synthetic-tdrm-cos",
+    "tebm-b4": "synthetic-tebm-b4",
+    "fairmot-b4": "synthetic-fairmot-b4",
 }
 TABLE_II = ("fairmot", "tebm", "tdrm", "stcmot")  # the study's arms by default
 BASELINE = "fairmot"

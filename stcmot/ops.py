@@ -35,13 +35,18 @@ _F = TypeVar("_F", bound=Callable)
 _AUTOCAST_DEVICES = ("cpu", "cuda", "xpu", "mps")
 
 
+def _is_16_bit(x: object) -> bool:
+    return isinstance(x, Tensor) and x.dtype in (torch.float16, torch.bfloat16)
+
+
 def full_precision(fn: _F) -> _F:
     """Run ``fn`` in float32 when it is called under autocast (bf16 or fp16 mixed precision).
 
-    Autocast is switched off inside ``fn`` and its floating-point tensor arguments are cast
-    to float32; its parameters are float32 already, so everything it computes is. Outside
-    autocast this changes nothing (``.float()`` of a float32 tensor is the tensor itself, so
-    fp32 training, exported graphs and the official equivalence stay exactly as they were).
+    Autocast is switched off inside ``fn`` and its 16-bit tensor arguments (bf16, fp16) are
+    cast to float32; its parameters are float32 already, so everything it computes is (a
+    float64 module and inputs stay float64). Outside autocast and with float32 inputs this
+    changes nothing, so fp32 training, exported graphs and the official equivalence stay
+    exactly as they were.
 
     For the few computations whose numerics 16 bits break (docs/training.md, "Mixed
     precision"): TEBM's channel descriptor, whose per-device BatchNorm over 2 samples divides by
@@ -59,9 +64,7 @@ def full_precision(fn: _F) -> _F:
                     continue
                 if enabled:
                     stack.enter_context(torch.autocast(device, enabled=False))
-            args = tuple(
-                a.float() if isinstance(a, Tensor) and a.is_floating_point() else a for a in args
-            )
+            args = tuple(a.float() if _is_16_bit(a) else a for a in args)
             return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]

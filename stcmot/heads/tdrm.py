@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import torch
 from torch import Tensor, nn
+from torch.nn import functional as F
 
 from stcmot.errors import StcmotError
 from stcmot.heads import HEADS
@@ -29,12 +30,15 @@ class MaxCSAM(nn.Module):
     Args:
         k: channels K of M.
         residual: add M to the attended map (official) or not (paper).
+        gate_bias: None (both sources: the 7x7 spatial conv has no bias) or the initial value
+            of a learned bias of that conv (a repair: 2.0 starts the gate at sigmoid(2) = 0.88,
+            open, where the official gate starts half open and closes in training).
 
     Shapes:
         m: (B, K, H, W) -> (B, K, H, W).
     """
 
-    def __init__(self, k: int, residual: bool) -> None:
+    def __init__(self, k: int, residual: bool, gate_bias: float | None = None) -> None:
         super().__init__()
         self.k = k
         self.residual = residual
@@ -44,7 +48,9 @@ class MaxCSAM(nn.Module):
             nn.LeakyReLU(0.3),
             nn.Linear(k, k, bias=False),
         )
-        self.s_attention = nn.Conv2d(1, 1, kernel_size=7, padding=3, bias=False)
+        self.s_attention = nn.Conv2d(1, 1, kernel_size=7, padding=3, bias=gate_bias is not None)
+        if gate_bias is not None:
+            nn.init.constant_(self.s_attention.bias, float(gate_bias))
 
     def forward(self, m: Tensor) -> Tensor:
         b, k = m.shape[:2]
@@ -90,6 +96,14 @@ class TDRM(nn.Module):
         top_k: picks K; None -> ``dim`` (128) for official, 100 for paper.
         variant: ``"official"`` or ``"paper"``.
         compress: channels of M-hat after the 1x1 compression (32).
+        correlation: ``"dot"`` (both sources: raw dot products, which grow with the
+            embeddings: a channel max about 50 in trained networks, where MAX-CSAM's spatial
+            gate saturates closed) or ``"cosine"`` (a repair: picks and ID-hat_t L2-normalised
+            over D, times a learned temperature starting at ``temperature``, so M is bounded
+            whatever the embeddings' scale: by the temperature with ``paper``'s transpose, by
+            sqrt(K) times it in the official re-view; docs/variants.md, "Repairs").
+        temperature: the cosine correlation's initial scale (learned, as its log).
+        gate_bias: MAX-CSAM's spatial-gate bias (see :class:`MaxCSAM`; None: none, official).
 
     Shapes:
         prev_hm: (B, C, H, W) logits of frame t-1; prev_id: (B, D, H, W) ID_{t-1};
@@ -108,9 +122,22 @@ class TDRM(nn.Module):
         top_k: int | None = None,
         variant: str = "official",
         compress: int = 32,
+        correlation: str = "dot",
+        temperature: float = 1.0,
+        gate_bias: float | None = None,
     ) -> None:
         super().__init__()
         self.variant = check_variant("TDRM", variant)
+        if correlation not in ("dot", "cosine"):
+            raise StcmotError(
+                f"expected 'dot' (both sources) or 'cosine', got {correlation!r}",
+                field="correlation",
+            )
+        if not temperature > 0:
+            raise StcmotError(
+                f"expected a positive temperature, got {temperature}", field="temperature"
+            )
+        self.correlation = correlation
         official = variant == "official"
         if top_k is None:
             top_k = dim if official else 100  # official: 128 hard-coded (= D); Algorithm 1: 100
@@ -128,7 +155,9 @@ class TDRM(nn.Module):
         self.outputs_heatmap = not official
         self.out_channels = in_channels if official else num_classes
 
-        self.SAAN = MaxCSAM(top_k, residual=official)
+        self.SAAN = MaxCSAM(top_k, residual=official, gate_bias=gate_bias)
+        if correlation == "cosine":  # (): log of the learned temperature
+            self.log_temperature = nn.Parameter(torch.tensor(float(temperature)).log())
         self.conv = nn.Conv2d(top_k, compress, kernel_size=1, bias=False)  # K -> 32
         width = compress + in_channels  # 96 official
         if official:
@@ -164,7 +193,12 @@ class TDRM(nn.Module):
         """
         official = self.variant == "official"  # the authors' two top-K calls (their tie order)
         picks = pick_up(prev_hm.detach(), prev_id.detach(), self.top_k, two_stage=official)
-        return correlate(picks.embeddings, cur_id, transpose=self.variant == "paper")
+        if self.correlation == "dot":
+            return correlate(picks.embeddings, cur_id, transpose=self.variant == "paper")
+        # repair: cosine similarities, then the variant's layout: M bounded, scale-free
+        id_k = F.normalize(picks.embeddings, dim=1)  # (B, D, K), each pick unit length
+        m = correlate(id_k, F.normalize(cur_id, dim=1), transpose=self.variant == "paper")
+        return m * self.log_temperature.exp()  # (B, K, H, W)
 
     def forward(self, prev_hm: Tensor, prev_id: Tensor, cur_id: Tensor, cur_fm: Tensor) -> Tensor:
         if prev_hm.shape[1] != self.num_classes or cur_fm.shape[1] != self.in_channels:

@@ -55,21 +55,52 @@ class TEBM(nn.Module):
         boost: False drops the temporal boosting altogether (no descriptor ``W``, nothing read
             from ``prev_id``): ID-hat_t = psi(ID_t). Not in either source: the ablation's
             control for "is it the boosting or the extra psi block?" (docs/ablation.md).
+        descriptor_norm: the norm of ``W``: ``None`` the variant's own (official
+            ``"batch"``, paper ``"layer"``), or ``"batch"`` / ``"layer"`` (a LayerNorm over the
+            D channels of each sample: no batch statistics, so at a per-device batch of 2 W_s
+            is more than a per-channel sign, passes a gradient to the aggregate, and is the
+            same in training and at test time). Zero-initialised either way. A repair, not in
+            either source (docs/variants.md, "Repairs").
+        boost_at: where W_s acts: ``"input"`` (Eq. (3), both sources: psi(ID_t * (1 + W_s)),
+            whose official psi, a 1x1 conv and an affine-free InstanceNorm, cancels any scale
+            shared by all channels) or ``"output"`` (psi(ID_t) * (1 + W_s): nothing after it
+            normalises the boosting away). A repair, not in either source.
 
     Shapes:
         prev_id: (B, D, H, W) ID_{t-1}; cur_id: (B, D, H, W) ID_t -> (B, D, H, W) ID-hat_t.
 
     Raises:
-        StcmotError: unknown variant; mismatched inputs; official variant, train mode, B == 1.
+        StcmotError: unknown variant or option; mismatched inputs; a BatchNorm descriptor, train
+            mode, B == 1.
     """
 
-    def __init__(self, dim: int = 128, variant: str = "official", boost: bool = True) -> None:
+    def __init__(
+        self,
+        dim: int = 128,
+        variant: str = "official",
+        boost: bool = True,
+        descriptor_norm: str | None = None,
+        boost_at: str = "input",
+    ) -> None:
         super().__init__()
         self.dim = dim
         self.variant = check_variant("TEBM", variant)
         self.boost = boost
+        norm = descriptor_norm or ("batch" if variant == "official" else "layer")
+        if norm not in ("batch", "layer"):
+            raise StcmotError(
+                f"expected 'batch' or 'layer' (or null: the variant's own), got {norm!r}",
+                field="descriptor_norm",
+            )
+        if boost_at not in ("input", "output"):
+            raise StcmotError(
+                f"expected 'input' (Eq. (3)) or 'output', got {boost_at!r}", field="boost_at"
+            )
+        self.descriptor_norm, self.boost_at = norm, boost_at
+        self.W = nn.Sequential(
+            nn.Conv2d(dim, dim, 1), nn.BatchNorm2d(dim) if norm == "batch" else LayerNorm2d(dim)
+        )  # Eq. (2)
         if variant == "official":
-            self.W = nn.Sequential(nn.Conv2d(dim, dim, 1), nn.BatchNorm2d(dim))
             self.c_attention = nn.Sequential(
                 nn.Conv2d(dim, dim, 1),
                 nn.InstanceNorm2d(dim),  # default: no affine, no running stats (official)
@@ -77,7 +108,6 @@ class TEBM(nn.Module):
                 nn.Conv2d(dim, dim, 1),
             )
         else:
-            self.W = nn.Sequential(nn.Conv2d(dim, dim, 1), LayerNorm2d(dim))  # Eq. (2)
             self.c_attention = nn.Sequential(  # Eq. (3): Conv2d-BatchNorm-ReLU-Conv2d
                 nn.Conv2d(dim, dim, 1),
                 nn.BatchNorm2d(dim),
@@ -137,14 +167,18 @@ class TEBM(nn.Module):
             )
         if self.W is None:  # boost=False: the ablation's control, psi alone
             return self.c_attention(cur_id)
-        if self.variant == "official":
+        if self.descriptor_norm == "batch":
             if self.training and cur_id.shape[0] < 2:
                 raise StcmotError(
                     "TEBM official variant needs batch >= 2 per device in training (its "
                     "descriptor BatchNorm normalises one value per sample over the batch); use "
-                    "a larger per-device batch, eval mode, or variant 'paper'"
+                    "a larger per-device batch, eval mode, variant 'paper' or "
+                    "descriptor_norm 'layer'"
                 )
         w_s = self.channel_descriptor(prev_id, cur_id)  # (B, D, 1, 1), no gate (as both sources)
+        if self.boost_at == "output":  # repair: after psi, where no norm can cancel it
+            psi = self.c_attention(cur_id)
+            return psi * w_s + psi
         return self.c_attention(cur_id * w_s + cur_id)  # Eq. (3)
 
     @full_precision

@@ -288,3 +288,73 @@ def test_official_tdrm_equals_the_authors_under_ties() -> None:
         out = tdrm(prev_hm, prev_id, cur_id, cur_fm)
         ref = reference_official_tdrm(tdrm, prev_hm, prev_id, cur_id, cur_fm)
     torch.testing.assert_close(out, ref, **TOL)
+
+
+# -- repairs (docs/variants.md, "Repairs") ----------------------------------------------------
+def _spatial_gate(tdrm: TDRM, prev_hm, prev_id, cur_id) -> torch.Tensor:
+    """MAX-CSAM's spatial gate y_s (B, 1, H, W) for these inputs."""
+    m = tdrm.pick_and_correlate(prev_hm, prev_id, cur_id)
+    return tdrm.SAAN.s_attention(m.amax(dim=1, keepdim=True)).sigmoid()
+
+
+def _saturated(gate: torch.Tensor) -> float:
+    return float(((gate < 0.01) | (gate > 0.99)).float().mean())
+
+
+@pytest.mark.parametrize("variant", ["official", "paper"])
+def test_cosine_correlation_does_not_grow_with_the_embeddings(variant):
+    """The probe's TDRM failure: trained embeddings grow (the raw correlation's channel max is
+    about 50), the 7x7 spatial gate's input with them, and the gate saturates (closed at
+    > 99.99 % of positions on every seed). With ``correlation: cosine`` M does not depend on
+    the embeddings' scale at all: embeddings 100x larger give the same M and the same gate,
+    where the dot product's gate goes from unsaturated to saturated almost everywhere."""
+    torch.manual_seed(0)
+    k = D if variant == "official" else 32
+    prev_hm, prev_id, cur_id, cur_fm = _inputs()
+    dot = TDRM(dim=D, in_channels=F_CH, num_classes=2, top_k=k, variant=variant)
+    cos = TDRM(
+        dim=D, in_channels=F_CH, num_classes=2, top_k=k, variant=variant, correlation="cosine"
+    )
+    cos.SAAN.load_state_dict(dot.SAAN.state_dict())  # the same gate kernel
+    with torch.no_grad():
+        m = cos.pick_and_correlate(prev_hm, prev_id, cur_id)
+        m_big = cos.pick_and_correlate(prev_hm, 100 * prev_id, 100 * cur_id)
+        assert torch.allclose(m, m_big, atol=1e-5)
+        bound = 1.0 if variant == "paper" else k**0.5  # times the temperature, 1 at init
+        assert float(m.abs().max()) <= bound + 1e-5
+        assert _saturated(_spatial_gate(cos, prev_hm, 100 * prev_id, 100 * cur_id)) == 0.0
+        assert _saturated(_spatial_gate(dot, prev_hm, prev_id, cur_id)) == 0.0
+        assert _saturated(_spatial_gate(dot, prev_hm, 100 * prev_id, 100 * cur_id)) > 0.9
+    # the temperature is learned: the heatmap loss reaches it
+    out = cos(prev_hm, prev_id, cur_id, cur_fm)
+    out.square().mean().backward()
+    assert cos.log_temperature.grad is not None and cos.log_temperature.grad != 0
+
+
+def test_gate_bias_starts_the_spatial_gate_open():
+    torch.manual_seed(0)
+    prev_hm, prev_id, cur_id, _ = _inputs()
+    plain = TDRM(dim=D, in_channels=F_CH, num_classes=2, correlation="cosine")
+    opened = TDRM(dim=D, in_channels=F_CH, num_classes=2, correlation="cosine", gate_bias=2.0)
+    assert plain.SAAN.s_attention.bias is None  # both sources: no bias
+    with torch.no_grad():
+        opened.SAAN.s_attention.weight.copy_(plain.SAAN.s_attention.weight)
+        base = _spatial_gate(plain, prev_hm, prev_id, cur_id)
+        gate = _spatial_gate(opened, prev_hm, prev_id, cur_id)
+    assert float(gate.min()) > float(base.max()) and float(gate.mean()) > 0.8
+    assert opened.SAAN.s_attention.bias.requires_grad  # learned
+
+
+def test_repair_options_are_checked_and_default_to_the_sources():
+    net = TDRM(dim=D, in_channels=F_CH, num_classes=2)
+    assert net.correlation == "dot" and not hasattr(net, "log_temperature")
+    assert "SAAN.s_attention.bias" not in net.state_dict()  # official state dict unchanged
+    with pytest.raises(StcmotError, match="'dot'.*'cosine'"):
+        TDRM(dim=D, correlation="l2")
+    with pytest.raises(StcmotError, match="positive temperature"):
+        TDRM(dim=D, correlation="cosine", temperature=0)
+    built = HEADS.build(
+        {"name": "tdrm", "correlation": "cosine", "temperature": 5.0, "gate_bias": 1.0},
+        offer={"in_channels": F_CH, "num_classes": 2, "dim": D},
+    )
+    assert built.log_temperature.exp().item() == pytest.approx(5.0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 import torch
+from torch import nn
 from torch.nn import functional as F
 
 from stcmot import HEADS, StcmotError
@@ -327,3 +328,82 @@ def test_fp16_autocast_does_not_overflow_the_aggregate():
     assert torch.allclose(w_s, exact, rtol=1e-4, atol=1e-4)
     ref = tebm(prev, cur)
     assert ((out.float() - ref).norm() / ref.norm()) < 0.01
+
+
+# -- repairs (docs/variants.md, "Repairs") ----------------------------------------------------
+def test_layer_norm_descriptor_passes_a_gradient_at_batch_2_and_has_no_batch_statistics():
+    """The probe's TEBM failure at a per-device batch of 2: the official descriptor's
+    BatchNorm makes W_s a per-channel sign (two samples normalised by their own mean and
+    variance), passes no gradient to the aggregate, and sees other statistics at test time.
+    ``descriptor_norm: layer`` normalises each sample over its D channels instead: a gradient
+    reaches frame t's embeddings through the descriptor, train and eval modes agree, and one
+    sample's W_s does not depend on the other sample of the batch."""
+    torch.manual_seed(0)
+    prev, cur = _close_pair(7)
+    prev, cur = prev + torch.randn_like(prev), cur + torch.randn_like(cur)  # two different frames
+    grads = {}
+    for norm in ("batch", "layer"):
+        tebm = TEBM(dim=64, descriptor_norm=norm).train().double()  # float64: exact zeros
+        with torch.no_grad():
+            tebm.W[1].weight.fill_(0.5)
+        x = cur.double().requires_grad_()
+        w_s = tebm.channel_descriptor(prev.double(), x)
+        (w_s * torch.randn_like(w_s)).sum().backward()
+        grads[norm] = float(x.grad.norm())
+        if norm == "batch":
+            assert torch.allclose(w_s.abs(), torch.full_like(w_s, 0.5))  # a sign per channel
+        else:
+            assert isinstance(tebm.W[1], nn.LayerNorm)
+            with torch.no_grad():
+                single = tebm.channel_descriptor(prev[:1].double(), cur[:1].double())
+                tebm.eval()
+                assert torch.allclose(tebm.channel_descriptor(prev.double(), x), w_s)
+            assert torch.allclose(single, w_s[:1])
+            assert w_s.flatten(1).std(1).min() > 0.1  # a channel pattern
+    assert grads["batch"] < 1e-8 and grads["layer"] > 1e-5  # none through the BatchNorm
+
+
+def test_boosting_after_psi_is_not_normalised_away():
+    """The official psi begins with a 1x1 conv and an affine-free InstanceNorm: a boost that
+    scales every channel alike (W_s the same across channels) is cancelled, and frame t-1 does
+    not reach the output. With ``boost_at: output`` (psi(ID_t) * (1 + W_s)) it does."""
+    torch.manual_seed(0)
+    prev, cur = _reid_like_pair()
+    other = torch.roll(prev, shifts=5, dims=3) * 1.5  # another previous frame
+    outs = {}
+    for at in ("input", "output"):
+        tebm = TEBM(dim=16, boost_at=at).eval()
+        with torch.no_grad():  # W_s shared by all channels: equal conv rows, equal norm affine
+            tebm.W[0].weight.copy_(torch.randn(1, 16, 1, 1).expand(16, -1, -1, -1))
+            tebm.W[0].bias.zero_()
+            tebm.W[1].weight.fill_(0.5)
+            tebm.W[1].bias.fill_(0.2)
+            tebm.W[1].running_mean.zero_()
+            tebm.W[1].running_var.fill_(1e4)
+            w_s = tebm.channel_descriptor(prev, cur)
+            assert torch.allclose(w_s, w_s[:, :1].expand_as(w_s))  # one scale per sample
+            assert not torch.allclose(w_s, tebm.channel_descriptor(other, cur))  # from t-1
+            outs[at] = (tebm(prev, cur), tebm(other, cur))
+    same, changed = outs["input"], outs["output"]
+    assert torch.allclose(same[0], same[1], atol=1e-4)  # official placement: t-1 cancelled
+    assert (changed[0] - changed[1]).norm() / changed[0].norm() > 1e-2
+
+
+def _reid_like_pair() -> tuple[torch.Tensor, torch.Tensor]:
+    g = torch.Generator().manual_seed(11)
+    prev = torch.randn(2, 16, 8, 12, generator=g) + 0.5
+    return prev, prev + 0.3 * torch.randn(2, 16, 8, 12, generator=g)
+
+
+def test_tebm_repair_options_are_checked():
+    with pytest.raises(StcmotError, match="'batch' or 'layer'"):
+        TEBM(dim=16, descriptor_norm="group")
+    with pytest.raises(StcmotError, match="'input'.*'output'"):
+        TEBM(dim=16, boost_at="middle")
+    assert (
+        TEBM(dim=16).descriptor_norm == "batch"
+        and TEBM(dim=16, variant="paper").descriptor_norm == "layer"
+    )
+    # a layer-norm descriptor trains at batch 1 (no batch statistics)
+    out = TEBM(dim=16, descriptor_norm="layer").train()(*(t[:1] for t in _reid_like_pair()))
+    assert out.shape == (1, 16, 8, 12)
