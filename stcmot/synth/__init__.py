@@ -74,6 +74,12 @@ class SynthConfig:
         lookalike_fraction: share of objects that copy the look of a nearby object of their
             class (None: ``0.25 * difficulty``).
         ignored_regions: ignored (crowded) regions per world (None: 0 to 2, from difficulty).
+        transient_fraction: share of frames degraded for that frame alone while the frame
+            before is clean (not degraded, not motion-blurred): a long blur burst, an exposure
+            dip (dark and noisy) or a haze band passing over part of the view, one of the
+            three at random. The annotations are unchanged, so frame t-1 carries what frame t
+            lost: the case the paper's temporal heads are for. 0 (default): none, and the
+            other frames are the same for any value (its own random stream).
     """
 
     sequences: int = 4
@@ -88,6 +94,7 @@ class SynthConfig:
     camera_speed: float | None = None
     lookalike_fraction: float | None = None
     ignored_regions: int | None = None
+    transient_fraction: float = 0.0
 
     def __post_init__(self) -> None:
         self.size = tuple(int(v) for v in self.size)  # type: ignore[assignment]
@@ -120,6 +127,7 @@ class SynthConfig:
                 "in 0..1",
             ),
             ("ignored_regions", self.ignored_regions is None or self.ignored_regions >= 0, ">= 0"),
+            ("transient_fraction", 0 <= self.transient_fraction <= 1, "in 0..1"),
         ]
         for name, ok, expected in checks:
             if not ok:
@@ -166,6 +174,7 @@ def generate_sequence(config: SynthConfig, index: int) -> SynthSequence:
         if config.lookalike_fraction is None
         else config.lookalike_fraction,
         ignored_regions=config.ignored_regions,
+        transient_fraction=config.transient_fraction,
     )
 
 
@@ -248,6 +257,7 @@ def synthesize(
                 "boxes": int(objects.sum()),
                 "tracks": int(np.unique(seq.annotations.track_id[objects]).size),
                 "blurred_frames": (np.flatnonzero(seq.blurred) + 1).tolist(),
+                "transient_frames": (np.flatnonzero(seq.transient >= 0) + 1).tolist(),
                 "lookalike_ids": seq.lookalikes.tolist(),
             }
         )
@@ -322,6 +332,13 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         type=float,
         default=None,
         help="share of night sequences (default 0.5 * difficulty)",
+    )
+    parser.add_argument(
+        "--transient-fraction",
+        type=float,
+        default=d.transient_fraction,
+        help="share of frames degraded for that frame alone (blur burst, exposure dip or haze "
+        "band) after a clean one; annotations unchanged (default %(default)s)",
     )
     parser.add_argument(
         "--quality",
@@ -417,6 +434,8 @@ def _ensure_locked(out: Path, config: SynthConfig, progress: bool | str) -> bool
                 written, version = facts.get("config"), facts.get("version", 1)
             except (OSError, ValueError, AttributeError):
                 written = None
+        if isinstance(written, dict):  # written before the option existed: none, the same data
+            written.setdefault("transient_fraction", 0.0)
         if written == wanted and version == GENERATOR_VERSION:
             return False
         ours = any(_NAME.fullmatch(p.name) for p in (out / "sequences").glob("synth_*"))
@@ -463,6 +482,7 @@ def run_cli(args: argparse.Namespace) -> int:
             difficulty=args.difficulty,
             night_fraction=args.night_fraction,
             jpeg_quality=args.quality,
+            transient_fraction=args.transient_fraction,
         )
     except StcmotError as err:  # name the option, not the config field
         name = err.field or ""

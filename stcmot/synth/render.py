@@ -33,6 +33,9 @@ class SynthSequence:
         visible_fraction: (N,) float64 share of each row's box not covered by scene elements
             (1 for ignored regions); ``occlusion`` is 0 above 0.99, 1 from 0.5, else 2.
         blurred: (T,) bool, frames rendered with motion blur.
+        transient: (T,) int8, the transient degradation of each frame: -1 none, 0 a blur
+            burst, 1 an exposure dip, 2 a passing haze band (:data:`TRANSIENT_KINDS`); a
+            degraded frame's previous frame is never degraded or blurred.
         lookalikes: (P, 2) int64 track-id pairs with copied looks (both ids appear in
             ``annotations``).
         camera: the camera path (``camera.affine[t]`` maps world to image for frame t + 1).
@@ -46,12 +49,14 @@ class SynthSequence:
     unclipped: np.ndarray
     visible_fraction: np.ndarray
     blurred: np.ndarray
+    transient: np.ndarray
     lookalikes: np.ndarray
     camera: Camera
     _world: World = field(repr=False)
     _actors: Actors = field(repr=False)
     _drawn: list[np.ndarray] = field(repr=False)
     _blur_kernels: dict[int, np.ndarray] = field(repr=False)
+    _transient: dict[int, tuple] = field(repr=False)
     _noise_seed: int = field(repr=False)
     _noise_sigma: float = field(repr=False)
 
@@ -91,11 +96,75 @@ class SynthSequence:
         kernel = self._blur_kernels.get(t)
         if kernel is not None:
             img = cv2.filter2D(img, -1, kernel, borderType=cv2.BORDER_REFLECT101)
+        if t in self._transient:
+            img = _degrade(img, *self._transient[t])
         if self.night:
             rng = np.random.default_rng([self._noise_seed, frame])
             noise = rng.standard_normal((h, w), dtype=np.float32) * self._noise_sigma
             img = np.clip(img.astype(np.float32) + noise[..., None], 0, 255).astype(np.uint8)
         return img
+
+
+TRANSIENT_KINDS = ("blur burst", "exposure dip", "haze band")
+
+
+def _transient_frames(
+    rng: np.random.Generator, frames: int, fraction: float, blurred: np.ndarray, size
+) -> dict[int, tuple]:
+    """Which frames are degraded, and how: ``{t: (kind, params)}`` (0-based t).
+
+    A frame is a candidate with probability ``fraction`` (not the first: it has no previous
+    frame); a candidate is kept when its previous frame is neither a candidate nor blurred, so
+    every degraded frame follows a clean one.
+    """
+    draws = rng.random((frames, 6))  # one row per frame: the same frames for any fraction
+    cand = draws[:, 0] < fraction
+    cand[0] = False
+    keep = cand.copy()
+    keep[1:] &= ~cand[:-1] & ~blurred[:-1]
+    w, h = size
+    out = {}
+    for t in np.flatnonzero(keep):
+        u = draws[t, 1:]
+        kind = int(u[0] * 3)
+        if kind == 0:  # a long blur burst (a gust, a vibrating gimbal): 2.5 to 4 % of the width
+            angle = u[1] * np.pi
+            params = (np.cos(angle), np.sin(angle), (0.025 + 0.015 * u[2]) * w)
+        elif kind == 1:  # an exposure dip: 20 to 40 % of the light, sensor noise on top
+            params = (0.2 + 0.2 * u[1], 6.0 + 6.0 * u[2], int(u[3] * 2**31))
+        else:  # a haze band over 30 to 50 % of the view, 60 to 80 % opaque, soft edges
+            params = (bool(u[1] < 0.5), 0.3 + 0.2 * u[2], u[3], 0.6 + 0.2 * u[4])
+        out[int(t)] = (kind, params)
+    return out
+
+
+def _degrade(img: np.ndarray, kind: int, params: tuple) -> np.ndarray:
+    """One frame's transient degradation (see :func:`_transient_frames`)."""
+    h, w = img.shape[:2]
+    if kind == 0:
+        dx, dy, length = params
+        size = int(np.ceil(length)) | 1
+        k = np.zeros((size, size), np.float32)
+        c = (size - 1) / 2
+        p0 = np.round((c - np.array([dx, dy]) * length / 2) * 16).astype(int)
+        p1 = np.round((c + np.array([dx, dy]) * length / 2) * 16).astype(int)
+        cv2.line(k, tuple(int(v) for v in p0), tuple(int(v) for v in p1), 1.0, 1, cv2.LINE_AA, 4)
+        return cv2.filter2D(img, -1, k / k.sum(), borderType=cv2.BORDER_REFLECT101)
+    if kind == 1:
+        gain, sigma, seed = params
+        noise = np.random.default_rng(seed).standard_normal((h, w), dtype=np.float32) * sigma
+        dark = img.astype(np.float32) * gain + noise[..., None]
+        return np.clip(dark, 0, 255).astype(np.uint8)
+    vertical, width, position, opacity = params
+    n = w if vertical else h
+    axis = np.arange(n, dtype=np.float32) / n  # 0..1 across the view
+    half = width / 2
+    centre = half + position * (1 - width)
+    edge = 0.05  # soft edges over 5 % of the view
+    alpha = np.clip((half - np.abs(axis - centre)) / edge + 0.5, 0, 1) * opacity  # (n,)
+    alpha = alpha[None, :, None] if vertical else alpha[:, None, None]
+    haze = np.float32(205.0)  # a light grey-white
+    return (img.astype(np.float32) * (1 - alpha) + haze * alpha).round().astype(np.uint8)
 
 
 def _blur_kernel(motion: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -127,13 +196,16 @@ def build_sequence(
     camera_speed: float | None,
     lookalike_fraction: float,
     ignored_regions: int | None,
+    transient_fraction: float = 0.0,
 ) -> SynthSequence:
     """Generate the world, camera, objects and annotations of one sequence.
 
     The random streams are split by purpose (camera, world, objects, photometry), so turning
-    night or blur on or off changes the pixels but not the geometry or the annotations.
+    night or blur on or off changes the pixels but not the geometry or the annotations. The
+    transient degradations draw from a fifth stream (the first four are those of earlier
+    versions), so ``transient_fraction`` changes only the frames it degrades.
     """
-    cam_ss, world_ss, obj_ss, photo_ss = seed_seq.spawn(4)
+    cam_ss, world_ss, obj_ss, photo_ss, transient_ss = seed_seq.spawn(5)
     w, h = size
     camera = camera_path(np.random.default_rng(cam_ss), size, frames, difficulty, camera_speed)
     world = build_world(
@@ -209,6 +281,12 @@ def build_sequence(
             + camera.affine[max(t - 1, 0), :, 2]
         )
         kernels[int(t)] = _blur_kernel(centre - p, photo)
+    transient = _transient_frames(
+        np.random.default_rng(transient_ss), frames, transient_fraction, blurred, size
+    )
+    kinds = np.full(frames, -1, np.int8)
+    for t, (kind, _) in transient.items():
+        kinds[t] = kind
     return SynthSequence(
         name=name,
         size=size,
@@ -218,12 +296,14 @@ def build_sequence(
         unclipped=unclipped[sort],
         visible_fraction=visible[sort],
         blurred=blurred,
+        transient=kinds,
         lookalikes=lookalikes,
         camera=camera,
         _world=world,
         _actors=actors,
         _drawn=drawn,
         _blur_kernels=kernels,
+        _transient=transient,
         _noise_seed=int(photo.integers(0, 2**62)),
         _noise_sigma=float(photo.uniform(3.0, 6.0)),
     )

@@ -407,3 +407,51 @@ def test_ensure_synthesized_waits_while_another_holder_has_the_lock(tmp_path, ca
     worker.join(timeout=60)
     assert result == [True] and (root / "synth.json").is_file()
     assert "waiting for another process that is writing" in capsys.readouterr().err
+
+
+# -- transient degradation ----------------------------------------------------------------------
+def _sharpness(img: np.ndarray) -> float:
+    return float(cv2.Laplacian(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), cv2.CV_32F).var())
+
+
+def test_transient_degradation_hits_single_frames_after_clean_ones():
+    """``transient_fraction``: frame t is degraded (a blur burst, an exposure dip or a haze
+    band) while frame t-1 is clean, the annotations and every other frame are the same as
+    without it, and each kind degrades what it should."""
+    base = SynthConfig(sequences=1, frames=80, size=(256, 160), seed=81, night_fraction=0.0)
+    plain = generate_sequence(base, 0)
+    seq = generate_sequence(SynthConfig(**{**base.__dict__, "transient_fraction": 0.3}), 0)
+    hit = np.flatnonzero(seq.transient >= 0)
+    assert 0.1 * 80 < len(hit) < 0.3 * 80
+    assert set(seq.transient[hit]) == {0, 1, 2}  # every kind occurs
+    assert 0 not in hit and not np.any(np.diff(hit) == 1)  # never the first, never two in a row
+    assert not seq.blurred[hit - 1].any()  # the frame before is not motion-blurred either
+    assert np.array_equal(seq.annotations.boxes, plain.annotations.boxes)
+    assert np.array_equal(seq.blurred, plain.blurred)
+    for f in range(1, 81):
+        same = np.array_equal(seq.render(f), plain.render(f))
+        assert same == (f - 1 not in hit), f
+    for t in hit:
+        clean, bad = plain.render(t + 1).astype(np.float32), seq.render(t + 1).astype(np.float32)
+        kind = seq.transient[t]
+        if kind == 0:  # blur burst: much less fine detail
+            assert _sharpness(bad.astype(np.uint8)) < 0.5 * _sharpness(clean.astype(np.uint8))
+        elif kind == 1:  # exposure dip: less than half the light
+            assert bad.mean() < 0.5 * clean.mean()
+        else:  # haze band: part of the view washed towards grey, the rest untouched
+            changed = np.abs(bad - clean).max(-1) > 2
+            assert 0.25 < changed.mean() < 0.6
+    with pytest.raises(StcmotError, match="transient_fraction"):
+        SynthConfig(transient_fraction=1.5)
+
+
+def test_a_cache_written_before_transient_degradation_is_kept(tmp_path):
+    from stcmot.synth import ensure_synthesized
+
+    root = tmp_path / "train"
+    tiny = SynthConfig(sequences=1, frames=2, size=(96, 64), seed=1)
+    assert ensure_synthesized(root, tiny) is True
+    meta = json.loads((root / "synth.json").read_text())
+    del meta["config"]["transient_fraction"]  # as an earlier stcmot wrote it
+    (root / "synth.json").write_text(json.dumps(meta))
+    assert ensure_synthesized(root, tiny) is False  # the same data set: not written again
