@@ -32,8 +32,12 @@ Then it prints, per test set, each arm's mean +- sample standard deviation over 
 
 The test sets (the recipe's ``data.synth`` size, difficulty and density, seeds training never
 saw): the README's 2 scenes (seed 77, 2 x 60 frames), the 8 scenes of benchmarks/synthetic.py
-(seed 78, 8 x 30), a night set (seed 79, 8 x 30, every sequence at night) and a look-alike
-set (seed 80, 8 x 30, half of the objects copy a neighbour's look; the recipe's share is 7.5 %).
+(seed 78, 8 x 30), a night set (seed 79, 8 x 30, every sequence at night), a look-alike
+set (seed 80, 8 x 30, half of the objects copy a neighbour's look; the recipe's share is 7.5 %)
+and, from the second round, a transient set (seed 81, 8 x 30, ``transient_fraction`` 0.3:
+about 20 % of the frames degraded alone after a clean one). A run scored before a test set was
+added is scored on it when its checkpoint is still in ``--runs`` (``scored_later`` in its
+JSON says with which commit); otherwise the script says so and leaves it.
 
 Usage::
 
@@ -113,6 +117,9 @@ STANDARD_TESTS = (
     TestSet("2-scene", 77, 2, 60),
     TestSet("night", 79, 8, 30, {"night_fraction": 1.0}),
     TestSet("look-alike", 80, 8, 30, {"lookalike_fraction": 0.5}),
+    # second round: single frames degraded after clean ones (blur bursts, exposure dips, haze
+    # bands; about 20 % of the frames), where frame t-1 carries what frame t lost
+    TestSet("transient", 81, 8, 30, {"transient_fraction": 0.3}),
 )
 
 
@@ -146,6 +153,7 @@ SCHEDULES = {
         tests=(
             TestSet("8-scene", 78, 2, 3),
             TestSet("night", 79, 1, 3, {"night_fraction": 1.0}),
+            TestSet("transient", 81, 1, 3, {"transient_fraction": 0.5}),
         ),
         data_overrides=True,
     ),
@@ -370,6 +378,20 @@ def run_study(args, schedule: Schedule, log=sys.stdout) -> None:
             used = threads
             print(f"# {arm} seed {seed}: its output in {job_log.name}", file=log, flush=True)
         try:
+            if out.is_file():  # scored before a test set was added: score the missing ones
+                doc = json.loads(out.read_text())
+                missing = {n: p for n, p in tests.items() if n not in doc["tests"]}
+                scores = _score(run_dir, missing, hota, job_log, env)
+                described = {t.name: t.describe() for t in schedule.tests}
+                for name, score in scores.items():
+                    doc["tests"][name] = {"set": described[name], **score}
+                    doc.setdefault("scored_later", {})[name] = {
+                        **code,
+                        "date": time.strftime("%Y-%m-%d %H:%M"),
+                    }
+                _write_json(out, doc)
+                print(f"# {arm} seed {seed}: scored on {', '.join(missing)}", file=log, flush=True)
+                return
             fit_facts = _fit(arm, seed, schedule, run_dir, runs, job_log, env)
             scores = _score(run_dir, tests, hota, job_log, env)
         finally:
@@ -400,10 +422,24 @@ def run_study(args, schedule: Schedule, log=sys.stdout) -> None:
     for seed in args.seeds:  # seed-major: a partial study still has complete pairs
         for arm in args.arms:
             out = results / f"{arm}-seed{seed}.json"
-            if out.is_file():
-                print(f"# {arm} seed {seed}: scored ({out}), skipped", file=log, flush=True)
-            else:
+            if not out.is_file():
                 todo.append((arm, seed))
+                continue
+            missing = [
+                t.name for t in schedule.tests if t.name not in json.loads(out.read_text())["tests"]
+            ]
+            ckpt = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}" / "checkpoints" / "last.ckpt"
+            if not missing:
+                print(f"# {arm} seed {seed}: scored ({out}), skipped", file=log, flush=True)
+            elif ckpt.is_file():
+                todo.append((arm, seed))  # one() scores the missing test sets
+            else:
+                print(
+                    f"# {arm} seed {seed}: scored, but not on {', '.join(missing)}, and its "
+                    f"checkpoint is gone ({ckpt}): delete {out} to train it again",
+                    file=log,
+                    flush=True,
+                )
     if jobs == 1:
         for arm, seed in todo:
             one(arm, seed)

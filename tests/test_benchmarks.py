@@ -441,7 +441,7 @@ def test_ablation_tiny(tmp_path):
 
     doc = json.loads((scores / "tiny" / "stcmot-seed2.json").read_text())
     assert doc["arm"] == "stcmot" and doc["seed"] == 2 and doc["precision"] == "32-true"
-    assert set(doc["tests"]) == {"8-scene", "night"} and len(doc["commit"]) == 40
+    assert set(doc["tests"]) == {"8-scene", "night", "transient"} and len(doc["commit"]) == 40
     assert doc["tests"]["8-scene"]["overall"]["GT"] > 0
     title = "## 8-scene (seed 78, 2 x 3 frames): mean ± sd"
     assert columns(out, title) == ["arm", "seeds", "MOTA", "IDF1", "HOTA", "IDSW"]
@@ -469,6 +469,15 @@ def test_ablation_tiny(tmp_path):
 
     again = run("ablation.py", *args, timeout=300)
     assert again.count("skipped") == 4 and "stcmot.cli fit" not in again
+    # a run scored before a test set existed is scored on it from its checkpoint, not retrained
+    path = scores / "tiny" / "stcmot-seed1.json"
+    before = json.loads(path.read_text())
+    older = {**before, "tests": {k: v for k, v in before["tests"].items() if k != "transient"}}
+    path.write_text(json.dumps(older))
+    later = run("ablation.py", *args, timeout=300)
+    assert "stcmot seed 1: scored on transient" in later and "stcmot.cli fit" not in later
+    after = json.loads(path.read_text())
+    assert after["tests"] == before["tests"] and "transient" in after["scored_later"]
     (scores / "tiny" / "fairmot-seed2.json").unlink()
     (runs / "fit" / "tiny-fairmot-seed2" / "fit-done.json").unlink()
     resumed = run("ablation.py", *args, timeout=300)
