@@ -311,7 +311,7 @@ class LearningCheck(L.Callback):
             return None
         return (
             f"the network is not learning to detect: {'; '.join(facts)}. Train longer if the "
-            "run is short; else try trainer.precision=32-true, a lower optim.lr or a larger "
+            "run is short; else try trainer.precision=32-true, another optim.lr or a larger "
             f"data.batch_size, and check the labels ({self.DOC})"
         )
 
