@@ -253,6 +253,12 @@ class HeadRecorder:
             out["tdrm_spatial_kernel_sum"] = float(
                 self.net.tdrm.SAAN.s_attention.weight.detach().sum()
             )
+            bias = self.net.tdrm.SAAN.s_attention.bias  # the gate_bias repair
+            if bias is not None:
+                out["tdrm_spatial_bias"] = float(bias.detach().sum())
+            log_t = getattr(self.net.tdrm, "log_temperature", None)  # the cosine repair
+            if log_t is not None:
+                out["tdrm_temperature"] = float(log_t.detach().exp())
         if "tebm_w_s" in self.rows:
             w = torch.stack(self.rows["tebm_w_s"])  # (N, D)
             out["tebm_ws_abs"] = float(w.abs().mean())
@@ -442,6 +448,8 @@ STAT_ROWS = (
     ("tdrm_spatial_saturated", "TDRM spatial gates saturated (share)"),
     ("tdrm_spatial_open", "TDRM spatial gate mean (sigmoid)"),
     ("tdrm_spatial_kernel_sum", "TDRM spatial gate 7x7 kernel sum"),
+    ("tdrm_spatial_bias", "TDRM spatial gate bias (gate_bias repair)"),
+    ("tdrm_temperature", "TDRM cosine correlation temperature (repair)"),
     ("tdrm_mhat_effect", "TDRM ||psi([M-hat,FM]) - psi([0,FM])|| / ||psi||"),
 )
 
