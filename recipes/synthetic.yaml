@@ -1,9 +1,10 @@
 # A CPU-sized run on synthetic UAV video (written by `stcmot synth` on first use, no download):
 # both temporal heads, a small backbone, the 10 VisDrone classes (evaluated on the 5 of Task 4b,
 # as in the paper), 64-d embeddings, bf16 autocast and channels-last tensors where the CPU
-# computes bf16 natively (fp32 elsewhere), a short schedule. Trains in about 14 to 23 minutes
-# on 2 CPU cores with AMX (measured at batch 4), 38 to 53 on an AVX2-only one. docs/training.md
-# has what it reaches, and what twice the epochs reach (trainer.max_epochs=24
+# computes bf16 natively (fp32 elsewhere), a short schedule. On 2 CPU cores it trains in about
+# 23 minutes with AVX512-BF16 (bf16, measured 2026-12-24) and 38 to 53 on an AVX2-only CPU
+# (fp32); both precisions reach the same quality (README, docs/training.md "Mixed precision").
+# docs/training.md has what it reaches, and what twice the epochs reach (trainer.max_epochs=24
 # "optim.lr_steps=[20]"); the trial numbers in the comments below are from version 1 of the
 # synthetic generator, but for the batch size.
 base: visdrone
@@ -57,8 +58,9 @@ trainer:
   max_epochs: 12   # of 240 steps
   accelerator: cpu
   devices: 1
-  # auto: bf16 autocast where the CPU computes bf16 natively (AMX / AVX512-BF16: 1.6x faster
-  # steps), fp32 where it would be emulated (an AVX2-only CPU: several times slower)
+  # auto: bf16 autocast where the CPU computes bf16 natively (AMX / AVX512-BF16: 1.7x faster
+  # fits, the same losses: benchmarks/learning.py), fp32 where it would be emulated (an
+  # AVX2-only CPU: several times slower)
   precision: auto
   log_every_n_steps: 10
   check_val_every_n_epoch: 4   # validation (and the tracking of the val split) costs CPU time
