@@ -201,7 +201,7 @@ class HeadRecorder:
         self._add("tdrm_pick_score", float(picks.scores.mean()))
 
     def _correlation(self, module, args) -> None:
-        m = args[0]  # (B, K, H, W) raw dot products of the picks with ID-hat_t
+        m = args[0]  # (B, K, H, W) the picks' correlation with ID-hat_t (dot; cosine repair: x T)
         self._add("tdrm_m_channel_max", float(m.amax(dim=1).mean()))  # what the spatial gate sees
         self._add("tdrm_m_abs", float(m.abs().mean()))
 
@@ -432,7 +432,7 @@ STAT_ROWS = (
     ("tebm_ws_abs", "TEBM mean |W_s|"),
     ("tebm_ws_frame_sd", "TEBM W_s sd over frames (mean over channels)"),
     ("tebm_ws_channel_sd", "TEBM W_s sd over channels"),
-    ("tebm_boost", "TEBM boost ||ID_t W_s|| / ||ID_t||"),
+    ("tebm_boost", "TEBM boost ||ID_t W_s|| / ||ID_t|| (the share of W_s, either placement)"),
     ("tebm_descriptor_cos", "TEBM embedding 1 - cos to descriptor off"),
     ("tebm_temporal_cos", "TEBM embedding 1 - cos to no temporal"),
     ("tebm_z_infer_abs", "TEBM BN mean |z|, inference (running stats)"),

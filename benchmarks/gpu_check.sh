@@ -15,9 +15,11 @@
 # Packages the machine lacks (the lent machines have torch, lightning, timm, torchmetrics and
 # opencv, not omegaconf or pycocotools) are installed from wheels in ./.whl when that folder
 # exists; stcmot itself runs from the checkout (PYTHONPATH), nothing is built.
-set -euo pipefail
+set -uo pipefail  # not -e: a step that fails or times out must not cost the next one
 cd "$(dirname "$0")/.."
 OUT=${OUT:-gpu-check}
+status=0
+trap 'rm -rf "$OUT/runs"' EXIT  # checkpoints are too large to bring back: tables and JSON
 ACCELERATOR=${ACCELERATOR:-gpu}
 SCHEDULE=${SCHEDULE:-main}
 PY=${PYTHON:-python3}
@@ -37,14 +39,17 @@ EOF
 precisions=32-true,bf16-mixed
 [ "$ACCELERATOR" = cpu ] || precisions=$precisions,16-mixed
 # 1. does every precision learn like fp32?
+# (learning.json is written after each precision, so a timeout keeps the finished ones)
 timeout "${LEARNING_TIMEOUT:-420}" "$PY" benchmarks/learning.py --schedule "$SCHEDULE" \
   --accelerator "$ACCELERATOR" --precisions "$precisions" --root "$OUT/runs" \
-  --json "$OUT/learning.json" 2>"$OUT/learning.log" | tee "$OUT/learning.txt"
+  --json "$OUT/learning.json" 2>"$OUT/learning.log" | tee "$OUT/learning.txt" \
+  || { status=$?; echo "gpu_check: learning ended with status $status (see $OUT/learning.log)"; }
 
 # 2. throughput at 608x1088
 if [ -z "${SKIP_MODEL:-}" ]; then
   timeout "${MODEL_TIMEOUT:-240}" "$PY" benchmarks/model.py --device cuda --recipe visdrone \
-    --sizes 608x1088 --repeats 10 --train-size 608x1088 --train-batch 4 | tee "$OUT/model.txt"
+    --sizes 608x1088 --repeats 10 --train-size 608x1088 --train-batch 4 | tee "$OUT/model.txt" \
+    || { status=$?; echo "gpu_check: throughput ended with status $status"; }
 fi
-rm -rf "$OUT/runs"  # checkpoints: too large to bring back; the tables and JSON are the result
-echo "gpu_check: done; results in $OUT"
+echo "gpu_check: done (status $status); results in $OUT"
+exit "$status"

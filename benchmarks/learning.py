@@ -217,6 +217,13 @@ def summary_table(results: dict[str, dict]) -> str:
     )
 
 
+def _write_json(path: Path, document: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".tmp", delete=False) as fh:
+        json.dump(document, fh)
+    os.replace(fh.name, path)
+
+
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--recipe", default="synthetic", help="recipe to train (synthetic)")
@@ -275,16 +282,13 @@ def main(argv=None) -> int:
         start = time.perf_counter()
         subprocess.run(cmd, check=True)
         results[precision] = summarise(root / "fit" / name, time.perf_counter() - start)
-    compare(results)
+        compare(results)
+        if args.json:  # after every precision: a run cut short keeps what it measured
+            _write_json(
+                args.json, {"schedule": args.schedule, "overrides": overrides, "runs": results}
+            )
     print(curve_table(results))
     print(summary_table(results))
-    if args.json:
-        args.json.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(
-            "w", dir=args.json.parent, suffix=".tmp", delete=False
-        ) as fh:
-            json.dump({"schedule": args.schedule, "overrides": overrides, "runs": results}, fh)
-        os.replace(fh.name, args.json)
     return 0
 
 

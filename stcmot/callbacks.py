@@ -241,17 +241,19 @@ class LearningCheck(L.Callback):
     - **F1 at 0**: the validation detection F1 (``val/f1``) is 0, no detection above the
       validation threshold matched a box;
     - **a flat heatmap loss**: the mean ``train/hm`` since the previous check is at least
-      ``plateau`` (85 %) of its mean over the first ``first_steps`` training steps, while the
-      validation F1 (if any) is below 5 %. (The first steps' drop, when the network learns
-      the background prior, is left out of the comparison on purpose: after it a network that
-      detects nothing stays flat, one that learns keeps falling: 3.1 to 1.4 in the synthetic
-      recipe's first epoch.)
+      ``plateau`` (85 %) of its mean over the first ``first_steps`` training batches, while
+      the validation F1 (if any) is below 5 %. (The reference holds the first steps' fast
+      drop, when the network learns the background prior; after it a network that learns
+      keeps falling, 3.1 to 1.4 within the synthetic recipe's first epoch, while one that
+      detects nothing stays near the reference: 2.98 against 3.16 in the bf16 failure of
+      issue 24.)
 
     The warning is a :class:`~stcmot.errors.TrainingWarning` (``stcmot: warning:`` at the CLI)
     naming the numbers and docs/troubleshooting.md, "A fit that does not learn". It is given
-    once when first found and once more at the end of the fit if the last check still finds
-    it. Its state (the first steps' mean) is saved in checkpoints, so a resumed run compares
-    with the same start. Rank zero only.
+    once when first found, and at the end of the fit again if the last check still finds it
+    (also in a resumed run). Its state (the first steps' values) is saved in checkpoints, so a
+    resumed run compares with the same start. Batches skipped for a non-finite loss are not
+    counted. Rank zero only.
 
     Args:
         first_steps: training steps whose mean heatmap loss is the reference.
@@ -263,15 +265,16 @@ class LearningCheck(L.Callback):
     def __init__(self, first_steps: int = 50, plateau: float = 0.85) -> None:
         self.first_steps = int(first_steps)
         self.plateau = float(plateau)
-        self.first: list[float] = []  # train/hm of the first steps
-        self.since: list[float] = []  # train/hm after them, since the previous check
+        self.first: list = []  # train/hm of the first steps (floats, or 0-d tensors until read)
+        self.since: list = []  # train/hm after them, since the previous check
         self.since_epoch = 0  # the first epoch of ``since``
-        self.warned = False
+        self.warned = False  # given in this run or the one it resumes
         self.last_message: str | None = None
         self.checks = 0
+        self.printed_at = -1  # the check whose warning this process printed
 
     def state_dict(self) -> dict[str, Any]:
-        return {"first": list(self.first), "warned": self.warned}
+        return {"first": _values(self.first), "warned": self.warned}
 
     def load_state_dict(self, state_dict: dict[str, Any]) -> None:
         self.first = [float(v) for v in state_dict.get("first", [])]
@@ -283,11 +286,10 @@ class LearningCheck(L.Callback):
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         value = trainer.callback_metrics.get("train/hm")
-        if value is None:
+        if value is None or outputs is None:  # None: a batch skipped (optim.nonfinite=skip)
             return
-        value = float(value)
-        if not np.isfinite(value):
-            return
+        # kept as a tensor: reading it here would synchronise a GPU every step
+        value = value.detach() if isinstance(value, torch.Tensor) else float(value)
         (self.first if len(self.first) < self.first_steps else self.since).append(value)
 
     def message(self, epoch: int, f1: float | None) -> str | None:
@@ -295,8 +297,9 @@ class LearningCheck(L.Callback):
         facts = []
         if f1 is not None and f1 <= 0.0:
             facts.append(f"validation F1 is 0.0 % after epoch {epoch}")
-        if len(self.first) == self.first_steps and self.since and (f1 is None or f1 < 0.05):
-            start, now = float(np.mean(self.first)), float(np.mean(self.since))
+        first, since = _values(self.first), _values(self.since)
+        if len(first) == self.first_steps and since and (f1 is None or f1 < 0.05):
+            start, now = float(np.mean(first)), float(np.mean(since))
             if now >= self.plateau * start:
                 epochs = (
                     f"epoch {epoch}"
@@ -315,14 +318,15 @@ class LearningCheck(L.Callback):
             f"data.batch_size, and check the labels ({self.DOC})"
         )
 
-    def _check(self, trainer, f1: float | None) -> None:
+    def _check(self, trainer, f1: float | None, epoch: int | None = None) -> None:
         self.checks += 1
-        self.last_message = self.message(trainer.current_epoch, f1)
+        epoch = trainer.current_epoch if epoch is None else epoch
+        self.last_message = self.message(epoch, f1)
         self.since = []
         if self.last_message and not self.warned and trainer.is_global_zero:
             from stcmot.errors import TrainingWarning
 
-            self.warned = True
+            self.warned, self.printed_at = True, self.checks
             warnings.warn(self.last_message, TrainingWarning, stacklevel=2)
 
     def on_validation_end(self, trainer, pl_module) -> None:
@@ -333,10 +337,24 @@ class LearningCheck(L.Callback):
 
     def on_train_end(self, trainer, pl_module) -> None:
         if self.checks == 0:  # never validated: the heatmap loss alone
-            self._check(trainer, None)
-        elif self.last_message and self.checks > 1 and trainer.is_global_zero:
+            # the epoch counter has moved past the last finished epoch by now
+            self._check(trainer, None, max(trainer.current_epoch - 1, self.since_epoch))
+        # still not learning at the last check, and that is not the line just printed (a
+        # warning of an earlier check, or of the run this one resumes)
+        if self.last_message and self.printed_at != self.checks and trainer.is_global_zero:
             from stcmot.errors import TrainingWarning
 
             warnings.warn(
                 f"at the end of the fit, {self.last_message}", TrainingWarning, stacklevel=2
             )
+
+
+def _values(values: list) -> list[float]:
+    """The finite floats of a list of floats and 0-d tensors (one device read for all)."""
+    if not values:
+        return []
+    tensors = [v for v in values if isinstance(v, torch.Tensor)]
+    read = torch.stack(tensors).float().cpu().tolist() if tensors else []
+    it = iter(read)
+    out = [next(it) if isinstance(v, torch.Tensor) else float(v) for v in values]
+    return [v for v in out if np.isfinite(v)]

@@ -9,7 +9,6 @@ that must not run in 16 bits under autocast. Shapes are in each docstring.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 from collections.abc import Callable
 from typing import NamedTuple, TypeVar
@@ -42,11 +41,12 @@ def _is_16_bit(x: object) -> bool:
 def full_precision(fn: _F) -> _F:
     """Run ``fn`` in float32 when it is called under autocast (bf16 or fp16 mixed precision).
 
-    Autocast is switched off inside ``fn`` and its 16-bit tensor arguments (bf16, fp16) are
-    cast to float32; its parameters are float32 already, so everything it computes is (a
-    float64 module and inputs stay float64). Outside autocast and with float32 inputs this
-    changes nothing, so fp32 training, exported graphs and the official equivalence stay
-    exactly as they were.
+    When autocast is on for the device of ``fn``'s first tensor argument, it is switched off
+    inside ``fn`` and the 16-bit tensor arguments (positional and keyword) are cast to
+    float32; the parameters of a mixed-precision module are float32 already, so everything it
+    computes is. Without autocast nothing is cast: fp32 training, exported graphs and the
+    official equivalence stay exactly as they were, and a module run wholly in 16 or 64 bits
+    (``bf16-true``, ``.half()``, ``.double()``) keeps its dtype.
 
     For the few computations whose numerics 16 bits break (docs/training.md, "Mixed
     precision"): TEBM's channel descriptor, whose per-device BatchNorm over 2 samples divides by
@@ -56,15 +56,13 @@ def full_precision(fn: _F) -> _F:
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        with contextlib.ExitStack() as stack:
-            for device in _AUTOCAST_DEVICES:
-                try:
-                    enabled = torch.is_autocast_enabled(device)
-                except (TypeError, RuntimeError):  # a torch without this device's autocast
-                    continue
-                if enabled:
-                    stack.enter_context(torch.autocast(device, enabled=False))
+        first = next((a for a in (*args, *kwargs.values()) if isinstance(a, Tensor)), None)
+        device = first.device.type if first is not None else "cpu"
+        if device not in _AUTOCAST_DEVICES or not torch.is_autocast_enabled(device):
+            return fn(*args, **kwargs)
+        with torch.autocast(device, enabled=False):
             args = tuple(a.float() if _is_16_bit(a) else a for a in args)
+            kwargs = {k: v.float() if _is_16_bit(v) else v for k, v in kwargs.items()}
             return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]

@@ -4,8 +4,10 @@ bf16 autocast once trained the synthetic recipe into a network that detected not
 fp32 learned (issue 24: TEBM's batch-of-2 BatchNorm in bf16, docs/training.md "Mixed
 precision"). This runs the real ``stcmot fit`` in fp32 and in bf16-mixed from one seed on a
 tiny problem with the same failure (tiny backbone, 96 x 160 frames, 320 steps of batch 2, the
-full model) and compares the heatmap losses the two reach. Before the fix: bf16 ended at 1.5x
-fp32's loss (2.83 + 2.84 against 2.06 + 1.70); after it, within a few per cent.
+full model) and compares the heatmap losses the two reach. Before the fix this test failed
+with bf16 at 1.49x fp32's loss (2.91 + 2.79 against 2.07 + 1.76); after it, about 1.01x. The
+bound here is 15 %, looser than the benchmark's 10 % goal: 320 tiny steps from one seed are
+noisier than the main schedule's 480 (which met it at 1.006 and 1.000).
 """
 
 from __future__ import annotations

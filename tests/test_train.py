@@ -412,6 +412,15 @@ def test_a_fit_that_does_not_learn_says_so_in_one_line(tmp_path, capsys):
     assert "validation F1 is 0.0 % after epoch 11" in lines[0]
     assert "train/hm is" in lines[0] and "in the first 50 steps" in lines[0]
     assert "docs/troubleshooting.md" in lines[0]
+    # resumed for two more epochs (no validation in them): compared with the same first steps,
+    # and said again at its end
+    run = tmp_path / "runs" / "fit" / "synthetic"
+    assert main(["fit", "--resume", str(run), "trainer.max_epochs=14"]) == 0
+    again = [line for line in capsys.readouterr().err.splitlines() if "not learning" in line]
+    assert len(again) == 1 and again[0].startswith(
+        "stcmot: warning: at the end of the fit, the network is not learning"
+    ), again
+    assert "in the first 50 steps" in again[0] and "epochs 12-13" in again[0]
 
 
 def test_nonfinite_loss_stops_or_skips(tmp_path):

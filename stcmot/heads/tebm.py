@@ -96,6 +96,12 @@ class TEBM(nn.Module):
             raise StcmotError(
                 f"expected 'input' (Eq. (3)) or 'output', got {boost_at!r}", field="boost_at"
             )
+        if not boost and (descriptor_norm is not None or boost_at != "input"):
+            raise StcmotError(
+                "boost: false has no descriptor, so descriptor_norm and boost_at do nothing; "
+                "leave them out",
+                field="boost",
+            )
         self.descriptor_norm, self.boost_at = norm, boost_at
         self.W = nn.Sequential(
             nn.Conv2d(dim, dim, 1), nn.BatchNorm2d(dim) if norm == "batch" else LayerNorm2d(dim)
@@ -170,10 +176,9 @@ class TEBM(nn.Module):
         if self.descriptor_norm == "batch":
             if self.training and cur_id.shape[0] < 2:
                 raise StcmotError(
-                    "TEBM official variant needs batch >= 2 per device in training (its "
-                    "descriptor BatchNorm normalises one value per sample over the batch); use "
-                    "a larger per-device batch, eval mode, variant 'paper' or "
-                    "descriptor_norm 'layer'"
+                    "TEBM with a BatchNorm descriptor (the official variant's) needs batch >= 2 "
+                    "per device in training (it normalises one value per sample over the "
+                    "batch); use a larger per-device batch, eval mode, or descriptor_norm 'layer'"
                 )
         w_s = self.channel_descriptor(prev_id, cur_id)  # (B, D, 1, 1), no gate (as both sources)
         if self.boost_at == "output":  # repair: after psi, where no norm can cancel it

@@ -127,7 +127,12 @@ class SynthConfig:
                 "in 0..1",
             ),
             ("ignored_regions", self.ignored_regions is None or self.ignored_regions >= 0, ">= 0"),
-            ("transient_fraction", 0 <= self.transient_fraction <= 1, "in 0..1"),
+            (
+                "transient_fraction",
+                isinstance(self.transient_fraction, (int, float))
+                and 0 <= self.transient_fraction <= 1,
+                "a number in 0..1 (0: none)",
+            ),
         ]
         for name, ok, expected in checks:
             if not ok:

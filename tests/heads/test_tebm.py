@@ -268,8 +268,7 @@ def _close_pair(seed: int) -> tuple[torch.Tensor, torch.Tensor]:
     return prev.expand(2, -1, -1, -1) + wiggle, cur.expand(2, -1, -1, -1) + wiggle
 
 
-@pytest.mark.parametrize("variant", ["official", "paper"])
-def test_bf16_autocast_gives_the_fp32_gradient_at_batch_2(variant):
+def test_bf16_autocast_gives_the_fp32_gradient_at_batch_2():
     """At a per-device batch of 2 the official descriptor's BatchNorm normalises each channel
     by half the difference of the two samples' values. bf16 rounded two close values to the
     same number, the variance to 0, and the gradient came back multiplied by
@@ -278,7 +277,7 @@ def test_bf16_autocast_gives_the_fp32_gradient_at_batch_2(variant):
     (issue 24). The descriptor runs in float32 under autocast: bf16 gives fp32's gradient, up
     to the bf16 rounding of psi's convolutions."""
     torch.manual_seed(0)
-    tebm = TEBM(dim=64, variant=variant).train()
+    tebm = TEBM(dim=64).train()  # official (the paper variant's LayerNorm has no batch stats)
     with torch.no_grad():  # a trained descriptor: the zero-initialised norm has grown
         tebm.W[1].weight.fill_(0.5)
         tebm.W[1].bias.fill_(0.1)
@@ -400,6 +399,8 @@ def test_tebm_repair_options_are_checked():
         TEBM(dim=16, descriptor_norm="group")
     with pytest.raises(StcmotError, match="'input'.*'output'"):
         TEBM(dim=16, boost_at="middle")
+    with pytest.raises(StcmotError, match="boost: false has no descriptor"):
+        TEBM(dim=16, boost=False, boost_at="output")
     assert (
         TEBM(dim=16).descriptor_norm == "batch"
         and TEBM(dim=16, variant="paper").descriptor_norm == "layer"

@@ -441,8 +441,9 @@ def test_transient_degradation_hits_single_frames_after_clean_ones():
         else:  # haze band: part of the view washed towards grey, the rest untouched
             changed = np.abs(bad - clean).max(-1) > 2
             assert 0.25 < changed.mean() < 0.6
-    with pytest.raises(StcmotError, match="transient_fraction"):
-        SynthConfig(transient_fraction=1.5)
+    for bad in (1.5, None):
+        with pytest.raises(StcmotError, match="0..1"):
+            SynthConfig(transient_fraction=bad)
 
 
 def test_a_cache_written_before_transient_degradation_is_kept(tmp_path):
