@@ -574,8 +574,9 @@ def _arm_tables(
     rows = []
     for arm in arms:
         runs = by_arm[arm]
+        scored = sum(test in d["tests"] for d in runs.values())  # seeds scored on this set
         rows.append(
-            [arm, len(runs)]
+            [arm, scored]
             + [mean_sd([_metric(d, test, m, cls) for d in runs.values()]) for m in metrics]
         )
     out = [table(["arm", "seeds", *metrics], rows, f"## {title}: mean ± sd")]
