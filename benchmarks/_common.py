@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import os
 import platform
 import statistics
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -110,13 +112,34 @@ def verdict(ok: bool | None) -> str:
     return "n/a" if ok is None else ("MET" if ok else "NOT MET")
 
 
-def last_validation(run: Path) -> dict[str, float]:
-    """The last ``val/*`` row a fit run logged (its CSV logs, every version), as floats."""
-    rows = []
+def metric_rows(run: Path) -> list[dict[str, str]]:
+    """Every row a fit run logged (its CSV logs ``logs/version_*/metrics.csv``, in order)."""
+    rows: list[dict[str, str]] = []
     for path in sorted(Path(run).glob("logs/version_*/metrics.csv")):
         with open(path, newline="") as fh:
-            rows += [r for r in csv.DictReader(fh) if r.get("val/f1")]
+            rows += list(csv.DictReader(fh))
+    return rows
+
+
+def last_validation(run: Path) -> dict[str, float]:
+    """The last ``val/*`` row a fit run logged (its CSV logs, every version), as floats."""
+    rows = [r for r in metric_rows(run) if r.get("val/f1")]
     if not rows:
         return {}
     last = rows[-1]
     return {k: float(v) for k, v in last.items() if k.startswith("val/") and v not in ("", None)}
+
+
+def write_json(path: Path, document: dict, *, allow_nan: bool = False) -> None:
+    """Write ``document`` to ``path`` atomically (a temp file beside it, then a rename).
+    ``allow_nan``: NaN for a number not measured (Python's JSON reads it back)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(document, fh, indent=1, sort_keys=True, allow_nan=allow_nan)
+            fh.write("\n")
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise

@@ -64,7 +64,6 @@ import signal
 import statistics
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass, field
@@ -73,7 +72,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from _common import conditions, cpu_model, last_validation, table  # noqa: E402
+from _common import conditions, cpu_model, last_validation, table, write_json  # noqa: E402
 
 ARMS = {
     "fairmot": "synthetic-fairmot",
@@ -227,19 +226,6 @@ def _code_commit() -> dict:
     }
 
 
-def _write_json(path: Path, document: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(document, fh, indent=1, sort_keys=True, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _synth_base(recipe_cfg) -> dict:
     from omegaconf import OmegaConf
 
@@ -295,7 +281,7 @@ def _fit(arm: str, seed: int, schedule: Schedule, run_dir: Path, runs: Path, log
         )
         resumed = False
     facts = {"fit_minutes": (time.perf_counter() - start) / 60, "resumed": resumed}
-    _write_json(done, facts)
+    write_json(done, facts)
     return facts
 
 
@@ -389,7 +375,7 @@ def run_study(args, schedule: Schedule, log=sys.stdout) -> None:
                         **code,
                         "date": time.strftime("%Y-%m-%d %H:%M"),
                     }
-                _write_json(out, doc)
+                write_json(out, doc)
                 print(f"# {arm} seed {seed}: scored on {', '.join(missing)}", file=log, flush=True)
                 return
             fit_facts = _fit(arm, seed, schedule, run_dir, runs, job_log, env)
@@ -397,7 +383,7 @@ def run_study(args, schedule: Schedule, log=sys.stdout) -> None:
         finally:
             if job_log is not log:
                 job_log.close()
-        _write_json(
+        write_json(
             out,
             {
                 "arm": arm,

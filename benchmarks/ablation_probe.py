@@ -595,7 +595,7 @@ def main(argv=None) -> int:
                     return 2
                 print(f"# {arm} seed {seed}: {ckpt}", file=sys.stderr, flush=True)
                 doc = probe_run(ckpt, tests, hota)
-                ablation._write_json(
+                ablation.write_json(
                     out,
                     {
                         "arm": arm,

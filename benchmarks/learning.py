@@ -32,22 +32,19 @@ For each precision it runs ``stcmot fit --recipe R`` (a real command, in its own
 from __future__ import annotations
 
 import argparse
-import csv
-import json
 import math
 import os
 import shlex
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
-from _common import conditions, table, verdict  # noqa: E402
+from _common import conditions, metric_rows, table, verdict, write_json  # noqa: E402
 
 FP32 = "32-true"
 HM_GOAL = 1.10  # at most 10 % above fp32's heatmap loss
@@ -91,14 +88,6 @@ def offered(accelerator: str) -> list[str]:
     return [FP32, "bf16-mixed", *(["16-mixed"] if gpu else [])]
 
 
-def read_metrics(run: Path) -> list[dict[str, str]]:
-    rows: list[dict[str, str]] = []
-    for path in sorted(run.glob("logs/version_*/metrics.csv")):
-        with open(path, newline="") as fh:
-            rows += list(csv.DictReader(fh))
-    return rows
-
-
 def _floats(rows, key: str) -> list[tuple[int, float]]:
     return [(int(r["step"]), float(r[key])) for r in rows if r.get(key) not in (None, "")]
 
@@ -110,7 +99,7 @@ def _mean(values) -> float:
 
 def summarise(run: Path, wall_s: float) -> dict:
     """A fit run's curves and final numbers."""
-    rows = read_metrics(run)
+    rows = metric_rows(run)
     hm, pre_hm = _floats(rows, "train/hm"), _floats(rows, "train/pre_hm")
     if not hm:
         raise SystemExit(f"{run}: no train/hm in its metrics.csv (did the fit log?)")
@@ -217,13 +206,6 @@ def summary_table(results: dict[str, dict]) -> str:
     )
 
 
-def _write_json(path: Path, document: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.NamedTemporaryFile("w", dir=path.parent, suffix=".tmp", delete=False) as fh:
-        json.dump(document, fh)
-    os.replace(fh.name, path)
-
-
 def parse_args(argv=None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--recipe", default="synthetic", help="recipe to train (synthetic)")
@@ -284,9 +266,8 @@ def main(argv=None) -> int:
         results[precision] = summarise(root / "fit" / name, time.perf_counter() - start)
         compare(results)
         if args.json:  # after every precision: a run cut short keeps what it measured
-            _write_json(
-                args.json, {"schedule": args.schedule, "overrides": overrides, "runs": results}
-            )
+            document = {"schedule": args.schedule, "overrides": overrides, "runs": results}
+            write_json(args.json, document, allow_nan=True)
     print(curve_table(results))
     print(summary_table(results))
     return 0

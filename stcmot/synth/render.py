@@ -143,13 +143,8 @@ def _degrade(img: np.ndarray, kind: int, params: tuple) -> np.ndarray:
     h, w = img.shape[:2]
     if kind == 0:
         dx, dy, length = params
-        size = int(np.ceil(length)) | 1
-        k = np.zeros((size, size), np.float32)
-        c = (size - 1) / 2
-        p0 = np.round((c - np.array([dx, dy]) * length / 2) * 16).astype(int)
-        p1 = np.round((c + np.array([dx, dy]) * length / 2) * 16).astype(int)
-        cv2.line(k, tuple(int(v) for v in p0), tuple(int(v) for v in p1), 1.0, 1, cv2.LINE_AA, 4)
-        return cv2.filter2D(img, -1, k / k.sum(), borderType=cv2.BORDER_REFLECT101)
+        kernel = _line_kernel(np.array([dx, dy]), length)
+        return cv2.filter2D(img, -1, kernel, borderType=cv2.BORDER_REFLECT101)
     if kind == 1:
         gain, sigma, seed = params
         noise = np.random.default_rng(seed).standard_normal((h, w), dtype=np.float32) * sigma
@@ -174,6 +169,11 @@ def _blur_kernel(motion: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         motion / speed if speed > 0.3 else np.array([np.cos(a := rng.uniform(0, np.pi)), np.sin(a)])
     )
     length = float(np.clip(speed * rng.uniform(1.5, 3.0) + rng.uniform(2, 5), 3, 15))
+    return _line_kernel(direction, length)
+
+
+def _line_kernel(direction: np.ndarray, length: float) -> np.ndarray:
+    """A normalised anti-aliased line of ``length`` px along the unit ``direction``, (k, k)."""
     size = int(np.ceil(length)) | 1
     k = np.zeros((size, size), np.float32)
     c = (size - 1) / 2
