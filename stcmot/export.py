@@ -8,7 +8,10 @@ this frame's refined outputs plus its own plain outputs (the next call's state):
 
 For the first frame of a video pass the frame's own plain outputs, or run the graph once with
 zeros and then again with its ``next_*`` outputs (what ``STCMOTNet.step`` does in PyTorch).
-Decoding (sigmoid, NMS, top-K) stays outside the graph.
+Decoding (sigmoid, NMS, top-K) stays outside the graph. The file's metadata (key ``stcmot``)
+holds a JSON document with what tracking needs beside the graph: the recipe (classes, decode
+settings, tracker), the input size and the decode options, so ``stcmot track --onnx`` needs no
+checkpoint (:class:`stcmot.runtime.OnnxModel`).
 """
 
 from __future__ import annotations
@@ -103,11 +106,41 @@ def export_onnx(
                 opset_version=opset,
                 dynamo=False,
             )
+        _write_metadata(tmp, tracking_metadata(net, inputs[0].shape[2:]))
         os.replace(tmp, path)
     finally:
         if tmp.exists():
             tmp.unlink()
     return path
+
+
+def tracking_metadata(net: nn.Module, input_size) -> dict:
+    """What tracking needs beside the graph: the recipe, the input size, the decode options."""
+    from stcmot._version import __version__
+    from stcmot.runtime import ONNX_METADATA_FORMAT
+
+    return {
+        "format": ONNX_METADATA_FORMAT,
+        "stcmot": __version__,
+        "recipe": getattr(net, "recipe", None),
+        "input_size": [int(v) for v in input_size],
+        "decode": {k: getattr(net, k) for k in net.DECODE_KEYS},
+        "temporal": {"tebm": net.tebm is not None, "tdrm": net.tdrm is not None},
+    }
+
+
+def _write_metadata(path: Path, meta: dict) -> None:
+    import json
+
+    import onnx
+
+    from stcmot.runtime import ONNX_METADATA_KEY
+
+    model = onnx.load(str(path))
+    del model.metadata_props[:]
+    entry = model.metadata_props.add()
+    entry.key, entry.value = ONNX_METADATA_KEY, json.dumps(meta, sort_keys=True, default=str)
+    onnx.save(model, str(path))
 
 
 def verify_onnx(

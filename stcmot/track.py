@@ -27,6 +27,7 @@ from stcmot.data.sources import (
 )
 from stcmot.detections import Detections
 from stcmot.errors import DataError, StcmotError
+from stcmot.runtime import is_onnx_path
 
 
 # -- the tracking loop -------------------------------------------------------------------------
@@ -300,6 +301,42 @@ def _check_out(out: Path, sources, *, resume: bool, overwrite: bool) -> None:
         )
 
 
+# the recipe sections a tracking run reads (the rest configure training)
+TRACKING_SECTIONS = ("tracker", "run", "name", "imports")
+
+
+def _refuse_unused_overrides(overrides: Sequence[str], with_model: bool) -> None:
+    """An override that tracking would not use is refused, not silently ignored: the
+    checkpoint (or ONNX file) fixes the network, and the device and precision are options."""
+    for o in overrides:
+        key = o.split("=", 1)[0].strip()
+        top = key.split(".", 1)[0]
+        if top in TRACKING_SECTIONS:
+            continue
+        if with_model and (key == "model.decode" or key.startswith("model.decode.")):
+            continue
+        if top == "trainer":
+            why = (
+                "tracking does not train: choose where and how the network runs with --device "
+                "and --precision"
+            )
+        elif with_model and top == "model":
+            from stcmot.models.decode import DecodeOptions
+
+            why = (
+                "the checkpoint fixes the network; when tracking only model.decode.* "
+                f"({', '.join(DecodeOptions.DECODE_KEYS)}) can be overridden"
+            )
+        elif top == "model":
+            why = "tracking detection files uses no network"
+        else:
+            used = ["tracker.*", "run.*", "name", "imports"] + (
+                ["model.decode.*"] if with_model else []
+            )
+            why = f"tracking does not use this setting (it uses {', '.join(used)})"
+        raise StcmotError(f"{key}: {why}")
+
+
 def tracking_recipe(
     net=None,
     recipe: str | os.PathLike | dict | None = None,
@@ -310,12 +347,14 @@ def tracking_recipe(
     """The recipe a tracking run uses, loaded and checked.
 
     The base is ``recipe`` when given, else the network's own (the checkpoint's), else
-    :data:`DETECTIONS_RECIPE`. With a network, ``model.*`` overrides other than
-    ``model.decode.*`` are refused (the checkpoint fixes the architecture), and the recipe's
-    ``model.decode`` is applied to the network.
+    :data:`DETECTIONS_RECIPE`. Overrides tracking would not use are refused: ``trainer.*``
+    (the device and precision are options), ``model.*`` other than ``model.decode.*`` (the
+    checkpoint fixes the architecture), ``data.*``, ``optim.*`` and the other training
+    sections. The recipe's ``model.decode`` is applied to the network.
 
     Args:
-        net: the trained network (:func:`stcmot.load_model`), or None for detection files.
+        net: the streaming model (:func:`stcmot.runtime.open_model`, or a network), or None
+            for detection files.
         recipe: a bundled recipe name, a YAML path or a mapping.
         overrides: ``key=value`` recipe or tracker overrides.
         tracker: a tracker name replacing the recipe's tracker (its defaults).
@@ -324,7 +363,7 @@ def tracking_recipe(
         The resolved ``omegaconf.DictConfig``.
 
     Raises:
-        StcmotError: a ``model.*`` override with a network; RecipeError for bad keys.
+        StcmotError: an override tracking does not use; RecipeError for bad keys.
     """
     from stcmot.config import load_recipe
 
@@ -335,20 +374,7 @@ def tracking_recipe(
     else:
         base = DETECTIONS_RECIPE
     overrides = list(overrides)
-    if net is not None:
-        # a trained network's architecture is fixed: only its decode settings can change
-        keys = [o.split("=", 1)[0].strip() for o in overrides]
-        fixed = [
-            k
-            for k in keys
-            if (k == "model" or k.startswith("model."))
-            and not (k == "model.decode" or k.startswith("model.decode."))
-        ]
-        if fixed:
-            raise StcmotError(
-                f"{fixed[0]}: the checkpoint fixes the network; when tracking only "
-                f"model.decode.* ({', '.join(type(net).DECODE_KEYS)}) can be overridden"
-            )
+    _refuse_unused_overrides(overrides, net is not None)
     if tracker:
         overrides.insert(0, f"tracker={{name: {tracker}}}")
     cfg = load_recipe(base, overrides, plugins=("trackers",), check_trainer=False)
@@ -375,6 +401,9 @@ def track(
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
+    onnx: str | os.PathLike | None = None,
+    device: str = "auto",
+    precision: str = "auto",
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
     a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
@@ -385,8 +414,9 @@ def track(
     Args:
         source: a video file, an image folder or a data set root (needs ``ckpt``).
         detections: a MOTChallenge ``det.txt`` file or a folder of them (no model needed).
-        ckpt: the trained checkpoint.
-        recipe: the recipe (default: the checkpoint's own; for detections, an IoU tracker).
+        ckpt: the trained checkpoint (a ``.onnx`` file here is read as ``onnx``).
+        recipe: the recipe (default: the checkpoint's or the ONNX file's own; for detections,
+            an IoU tracker).
         overrides: ``key=value`` recipe or tracker overrides (``model.decode.*`` only, with a
             checkpoint).
         tracker: a tracker name (default: the recipe's).
@@ -399,6 +429,12 @@ def track(
         overwrite: replace result files that exist in ``out`` (without it, or ``resume``, an
             existing one is an error before any work: results are never replaced silently).
         progress: show a progress bar per sequence.
+        onnx: an ONNX file from ``stcmot export``, run with ONNX Runtime instead of a
+            checkpoint (its metadata holds the recipe).
+        device: where the network runs: ``auto`` (CUDA when available, else the CPU),
+            ``cpu``, ``cuda``, ``cuda:N``.
+        precision: ``auto`` (what the device computes natively: bf16 on a GPU or a CPU with
+            native bf16, else fp32), ``32``, ``bf16`` or ``16``; an ONNX graph runs in fp32.
 
     Returns:
         The results folder, or None when nothing was tracked.
@@ -411,16 +447,39 @@ def track(
         raise StcmotError(
             "stcmot track: give --source (a video, image folder or data set, with --ckpt) or --detections"
         )
-    if source and not ckpt:
+    if ckpt and onnx:
+        raise StcmotError("stcmot track: give --ckpt or --onnx, not both")
+    model = onnx or ckpt
+    if source and not model:
         raise StcmotError(
-            "stcmot track: --source needs a trained model (--ckpt); without one use --detections"
+            "stcmot track: --source needs a trained model (--ckpt or --onnx); without one use "
+            "--detections"
         )
+    if detections and model:
+        raise StcmotError(
+            "stcmot track: --detections are tracked without a model; drop --ckpt/--onnx, or "
+            "track the images with --source"
+        )
+    _refuse_unused_overrides(overrides, bool(model))  # before the model is loaded
     sources = model_sources(source) if source else detection_sources(detections)
     net = None
-    if ckpt:
-        from stcmot.models import load_model
+    if model:
+        from stcmot.runtime import open_model
 
-        net = load_model(ckpt)
+        if onnx and not is_onnx_path(onnx):
+            raise StcmotError("--onnx: expected an .onnx file from stcmot export", file=onnx)
+        net = open_model(model, device=device, precision=precision)
+        if net.recipe is None and not recipe and net.backend == "onnx":
+            raise StcmotError(
+                "this ONNX file has no stcmot metadata (exported by an older version): pass "
+                "the recipe it was trained with (--recipe), or export it again",
+                file=model,
+            )
+        print(f"stcmot: tracking with {net.describe()}", file=sys.stderr)
+    elif device != "auto" or precision != "auto":
+        raise StcmotError(
+            "stcmot track: --device and --precision are for a model; --detections need none"
+        )
     cfg = tracking_recipe(net, recipe, overrides, tracker=tracker)
     if out is None and resume:  # resume the newest run of this name, not a new folder
         from stcmot.runs import latest_run_dir

@@ -333,6 +333,61 @@ def test_export_onnx_matches_pytorch(trained, tmp_path, capsys):
     )
 
 
+def test_track_with_the_onnx_file_equals_the_checkpoint(trained, tmp_path, capsys):
+    """``stcmot track --onnx`` (or the .onnx where a checkpoint goes) needs nothing beside the
+    file and writes the checkpoint's fp32 tracks byte for byte; a file without stcmot's
+    metadata needs the recipe; options that cannot apply are refused before any work."""
+    pytest.importorskip("onnxruntime")
+    import onnx
+
+    tmp, run = trained
+    ckpt, val = str(run / "checkpoints" / "last.ckpt"), str(tmp / "data" / "val")
+    model = tmp_path / "m.onnx"
+    assert main(["export", "--ckpt", ckpt, "--out", str(model)]) == 0
+    loose = ["model.decode.score_threshold=0.02", "tracker.track_thresh=0.03"]  # barely trained
+    common = ["track", "--source", val, "--no-progress", *loose]
+    runs = {
+        "ckpt": ["--ckpt", ckpt, "--precision", "32"],
+        "onnx": ["--onnx", str(model)],
+        "onnx-as-ckpt": ["--ckpt", str(model), "--device", "cpu"],
+    }
+    for name, args in runs.items():
+        capsys.readouterr()
+        assert main([*common, *args, "--out", str(tmp_path / name)]) == 0
+        err = capsys.readouterr().err
+        assert ("ONNX Runtime" if "onnx" in name else "PyTorch on cpu, fp32") in err
+    rows = (tmp_path / "ckpt" / "synth_0000.txt").read_bytes()
+    assert rows and rows.count(b"\n") > 5
+    for name in ("onnx", "onnx-as-ckpt"):
+        assert (tmp_path / name / "synth_0000.txt").read_bytes() == rows
+    # a file exported before the metadata existed: the recipe comes from --recipe
+    bare = onnx.load(str(model))
+    del bare.metadata_props[:]
+    onnx.save(bare, str(tmp_path / "bare.onnx"))
+    assert main([*common, "--onnx", str(tmp_path / "bare.onnx"), "--out", str(tmp_path / "x")]) == 2
+    assert "no stcmot metadata" in capsys.readouterr().err
+    recipe = str(run / "config.yaml")
+    args = ["--onnx", str(tmp_path / "bare.onnx"), "--recipe", recipe, "--out", str(tmp_path / "b")]
+    assert main([*common, *args]) == 0
+    assert (tmp_path / "b" / "synth_0000.txt").read_bytes() == rows
+    # refused in one line, before the model is loaded and with nothing written
+    for bad, words in (
+        (
+            ["--ckpt", ckpt, "trainer.accelerator=gpu"],
+            "trainer.accelerator: tracking does not train",
+        ),
+        (["--ckpt", ckpt, "data.input_size=[32,32]"], "data.input_size: tracking does not use"),
+        (["--onnx", str(model), "--precision", "bf16"], "runs in fp32"),
+        (["--onnx", str(model), "--ckpt", ckpt], "--ckpt or --onnx, not both"),
+        (["--onnx", ckpt], "--onnx: expected an .onnx file"),
+    ):
+        capsys.readouterr()
+        assert main(["track", "--source", val, "--out", str(tmp_path / "refused"), *bad]) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err
+    assert not (tmp_path / "refused").exists()
+
+
 def test_export_refuses_deformable_convolutions(tmp_path):
     from stcmot.export import export_onnx
 

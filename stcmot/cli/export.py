@@ -38,7 +38,7 @@ def run_cli(args: argparse.Namespace) -> int:
                 f"--input-size: expected HxW such as 608x1088, got {args.input_size!r}"
             )
         size = (int(m.group(1)), int(m.group(2)))
-    net = load_model(args.ckpt)
+    net = load_model(args.ckpt, device="cpu")  # the exporter traces on the CPU
     path = export_onnx(net, args.out, input_size=size)
     diff = verify_onnx(net, path, input_size=size)
     note = (

@@ -14,6 +14,20 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         "overrides", nargs="*", metavar="key=value", help="recipe/tracker overrides"
     )
     parser.add_argument("--ckpt", "--checkpoint", dest="ckpt", help="trained checkpoint")
+    parser.add_argument(
+        "--onnx", help="ONNX file from stcmot export, run with ONNX Runtime (instead of --ckpt)"
+    )
+    parser.add_argument(
+        "--device",
+        default="auto",
+        help="where the network runs: auto (CUDA when available, else cpu), cpu, cuda, cuda:N",
+    )
+    parser.add_argument(
+        "--precision",
+        default="auto",
+        choices=("auto", "32", "bf16", "16"),
+        help="inference precision (auto: what the device computes natively; ONNX: 32)",
+    )
     parser.add_argument("--source", help="video file, image folder or data set root")
     parser.add_argument(
         "--detections", help="MOTChallenge det.txt file or folder (no model needed)"
@@ -46,6 +60,9 @@ def run_cli(args: argparse.Namespace) -> int:
         args.source,
         detections=args.detections,
         ckpt=args.ckpt,
+        onnx=args.onnx,
+        device=args.device,
+        precision=args.precision,
         recipe=args.recipe,
         overrides=args.overrides,
         tracker=args.tracker,

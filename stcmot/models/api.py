@@ -23,15 +23,31 @@ def build_model(recipe: Any, overrides=()):
     return build_network(data["model"], data["data"]["input_size"])
 
 
-def load_model(checkpoint: str | os.PathLike, *, device: str = "cpu", eval: bool = True):
+def load_model(checkpoint: str | os.PathLike, *, device: Any = "auto", eval: bool = True):
     """Rebuild a trained network from a checkpoint: through the registries from its recipe, or,
     for a network composed in Python, from the description of its slots it stores.
 
     Args:
         checkpoint: ``last.ckpt`` or any checkpoint of a run.
-        device: where to put it.
+        device: where to put it: ``auto`` (CUDA when available, else the CPU), ``cpu``,
+            ``cuda`` or ``cuda:N`` (:func:`stcmot.runtime.resolve_device`). To track with it on
+            a device in a precision, or with an exported ONNX file, use
+            :func:`stcmot.runtime.open_model`.
         eval: switch to eval mode (inference).
+
+    Raises:
+        StcmotError: an ONNX file (that is :func:`~stcmot.runtime.open_model`'s), a device this
+            machine does not have, an unreadable or mismatched checkpoint.
     """
+    from stcmot.runtime import is_onnx_path, resolve_device
+
+    if is_onnx_path(checkpoint):
+        raise StcmotError(
+            "an ONNX file is not a checkpoint: track it with stcmot track --onnx, or open it "
+            "with stcmot.runtime.open_model",
+            file=checkpoint,
+        )
+    device = resolve_device(device, field="device")
     from stcmot.checkpoints import load_state_dict_report, network_state, read_training_checkpoint
     from stcmot.models.network import build_network
 

@@ -3,12 +3,18 @@ optional class-agnostic box NMS)."""
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from stcmot.detections import Detections
+from stcmot.errors import StcmotError
 from stcmot.models.config import DecodeConfig
 from stcmot.ops import peak_nms
 
@@ -125,3 +131,86 @@ def suppress_overlaps(boxes: Tensor, scores: Tensor, iou: float) -> tuple[Tensor
     position = torch.arange(scores.shape[1], device=scores.device).expand_as(scores)
     order = (position + (~kept) * scores.shape[1]).argsort(dim=1)  # (B, K)
     return masked.gather(1, order), order
+
+
+class DecodeOptions:
+    """The decode options of a streaming model (``model.decode``) and the decode of one frame's
+    maps with them; shared by the PyTorch network and the ONNX Runtime model."""
+
+    DECODE_KEYS = tuple(f.name for f in dataclasses.fields(DecodeConfig))
+
+    def configure_decode(self, decode: DecodeConfig | Mapping[str, Any]) -> None:
+        """Set the decode options: a :class:`~stcmot.models.config.DecodeConfig` or a recipe's
+        ``model.decode`` mapping (missing keys: the defaults; an unknown key is an error)."""
+        if not isinstance(decode, DecodeConfig):
+            from stcmot.config import instantiate
+
+            decode = instantiate(DecodeConfig, dict(decode), "model.decode")
+        self.top_k = decode.top_k
+        self.score_threshold = decode.score_threshold
+        self.one_per_location = decode.one_per_location
+        self.box_nms_iou = decode.box_nms_iou
+
+    def decode_maps(self, out: Mapping[str, Tensor], with_embeddings: bool = True):
+        """:func:`decode` of a frame's head outputs with these options (no score threshold)."""
+        return decode(
+            out["hm"],
+            out["wh"],
+            out["reg"],
+            out["id"] if with_embeddings else None,
+            top_k=self.top_k,
+            one_per_location=self.one_per_location,
+            box_nms_iou=self.box_nms_iou,
+        )
+
+    def frame_detections(
+        self, out: Mapping[str, Tensor], matrix: np.ndarray, image_shape: tuple[int, ...]
+    ) -> Detections:
+        """One frame's head outputs (batch 1) -> its detections in the image's own pixels.
+
+        Args:
+            out: ``hm``, ``wh``, ``reg``, ``id`` maps of the letterboxed frame.
+            matrix: the letterbox matrix (original pixels -> input pixels).
+            image_shape: the original frame's ``(H, W, ...)``.
+
+        Returns:
+            The detections scoring at least ``score_threshold``, boxes clipped to the image;
+            boxes left with no area (a negative predicted size, or wholly in the padding) are
+            not detections.
+        """
+        dec = self.decode_maps(out)
+        keep = dec.scores[0] >= self.score_threshold
+        boxes = dec.boxes[0][keep].float().cpu().numpy()
+        scale, tx, ty = matrix[0, 0], matrix[0, 2], matrix[1, 2]  # input = s * original + t
+        boxes[:, [0, 2]] = (boxes[:, [0, 2]] - tx) / scale
+        boxes[:, [1, 3]] = (boxes[:, [1, 3]] - ty) / scale
+        h, w = image_shape[:2]
+        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
+        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
+        valid = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
+        return Detections(
+            boxes=boxes[valid].astype(np.float32),
+            scores=dec.scores[0][keep].float().cpu().numpy()[valid],
+            classes=dec.classes[0][keep].cpu().numpy().astype(np.int64)[valid],
+            embeddings=dec.embeddings[0][keep].float().cpu().numpy()[valid],
+        )
+
+
+def prepare_frame(image: np.ndarray, input_size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A video frame as the streaming input: ``(x, matrix)``, x the (1, 3, h, w) float32 RGB
+    letterboxed frame in [0, 1], matrix the letterbox matrix (original -> input pixels).
+
+    Raises:
+        StcmotError: ``image`` is not an (H, W, 3) uint8 BGR array.
+    """
+    from stcmot.data.letterbox import letterbox, to_tensor_layout
+
+    if not (
+        isinstance(image, np.ndarray)
+        and image.ndim == 3
+        and image.shape[2] == 3
+        and image.dtype == np.uint8
+    ):
+        raise StcmotError("step() expects an (H, W, 3) uint8 BGR image")
+    boxed, matrix = letterbox(image, input_size)
+    return to_tensor_layout(boxed)[None], matrix

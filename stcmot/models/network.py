@@ -6,7 +6,6 @@ keeps the previous frame's head outputs, so each frame costs one backbone pass.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping
 from typing import Any
 
@@ -17,11 +16,11 @@ from torch import Tensor, nn
 from stcmot.detections import Detections
 from stcmot.errors import StcmotError
 from stcmot.models.config import DecodeConfig
-from stcmot.models.decode import decode
+from stcmot.models.decode import DecodeOptions, prepare_frame
 from stcmot.ops import branch_at
 
 
-class STCMOTNet(nn.Module):
+class STCMOTNet(DecodeOptions, nn.Module):
     """One-shot detector + ReID network with optional temporal heads.
 
     Each module is checked against its slot's interface (:mod:`stcmot.slots`) here: one in a
@@ -83,33 +82,6 @@ class STCMOTNet(nn.Module):
             }
         )
         self._prev: dict[str, Tensor] | None = None
-
-    DECODE_KEYS = tuple(f.name for f in dataclasses.fields(DecodeConfig))
-
-    def configure_decode(self, decode: DecodeConfig | Mapping[str, Any]) -> None:
-        """Set the decode options: a :class:`~stcmot.models.config.DecodeConfig` or a recipe's
-        ``model.decode`` mapping (missing keys: the defaults; an unknown key is an error)."""
-        if not isinstance(decode, DecodeConfig):
-            from stcmot.config import instantiate
-
-            decode = instantiate(DecodeConfig, dict(decode), "model.decode")
-        self.top_k = decode.top_k
-        self.score_threshold = decode.score_threshold
-        self.one_per_location = decode.one_per_location
-        self.box_nms_iou = decode.box_nms_iou
-
-    def decode_maps(self, out: Mapping[str, Tensor], with_embeddings: bool = True):
-        """:func:`~stcmot.models.decode.decode` of a frame's head outputs with this network's
-        decode options (no score threshold)."""
-        return decode(
-            out["hm"],
-            out["wh"],
-            out["reg"],
-            out["id"] if with_embeddings else None,
-            top_k=self.top_k,
-            one_per_location=self.one_per_location,
-            box_nms_iou=self.box_nms_iou,
-        )
 
     # -- the two-frame forward (training, validation) -------------------------------------------
     def previous_outputs(self, fm: Tensor) -> dict[str, Tensor]:
@@ -190,41 +162,13 @@ class STCMOTNet(nn.Module):
             classes and L2-normalised embeddings. The first frame after :meth:`reset` uses
             itself as its previous frame (the official behaviour).
         """
-        from stcmot.data.letterbox import letterbox, to_tensor_layout
-
-        if not (
-            isinstance(image, np.ndarray)
-            and image.ndim == 3
-            and image.shape[2] == 3
-            and image.dtype == np.uint8
-        ):
-            raise StcmotError("step() expects an (H, W, 3) uint8 BGR image")
-        boxed, matrix = letterbox(image, self.input_size)
+        x, matrix = prepare_frame(image, self.input_size)
         device = next(self.parameters()).device
-        x = torch.from_numpy(to_tensor_layout(boxed))[None].to(device)  # (1, 3, H, W)
-        fm = self.backbone(x)
+        fm = self.backbone(torch.from_numpy(x).to(device))  # (1, F, h, w)
         plain = self.previous_outputs(fm)
         cur = self.current_outputs(fm, plain if self._prev is None else self._prev, plain)
         self._prev = plain
-        out = self.decode_maps(cur)
-        keep = out.scores[0] >= self.score_threshold
-        boxes = out.boxes[0][keep].float().cpu().numpy()
-        # undo the letterbox: input = s * original + t
-        scale, tx, ty = matrix[0, 0], matrix[0, 2], matrix[1, 2]
-        boxes[:, [0, 2]] = (boxes[:, [0, 2]] - tx) / scale
-        boxes[:, [1, 3]] = (boxes[:, [1, 3]] - ty) / scale
-        h, w = image.shape[:2]
-        boxes[:, [0, 2]] = boxes[:, [0, 2]].clip(0, w)
-        boxes[:, [1, 3]] = boxes[:, [1, 3]].clip(0, h)
-        # boxes left with no area (a negative predicted size, or wholly in the padding) are not
-        # detections
-        valid = (boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1])
-        return Detections(
-            boxes=boxes[valid].astype(np.float32),
-            scores=out.scores[0][keep].float().cpu().numpy()[valid],
-            classes=out.classes[0][keep].cpu().numpy().astype(np.int64)[valid],
-            embeddings=out.embeddings[0][keep].float().cpu().numpy()[valid],
-        )
+        return self.frame_detections(cur, matrix, image.shape)
 
 
 def _build_at(key: str, registry, spec, **kwargs):
