@@ -57,7 +57,14 @@ def example_inputs(net: nn.Module, input_size: tuple[int, int] | None = None):
 
 
 def _has_deform_conv(net: nn.Module) -> bool:
-    return any("Deform" in type(m).__name__ for m in net.modules())
+    """True when a module computes a deformable convolution (a ``dcn: false`` DLA keeps its
+    ``DeformConv`` blocks, with plain convolutions inside: those export)."""
+    from stcmot.backbones.dla import ModulatedDeformConv2d
+
+    return any(
+        isinstance(m, ModulatedDeformConv2d) or "DeformConv2d" in type(m).__name__
+        for m in net.modules()
+    )
 
 
 def export_onnx(

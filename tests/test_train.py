@@ -402,6 +402,16 @@ def test_export_refuses_deformable_convolutions(tmp_path):
     with pytest.raises(StcmotError, match="deformable"):
         export_onnx(net, tmp_path / "x.onnx")
     assert not list(tmp_path.iterdir())
+    # dcn: false keeps the DeformConv blocks (the official layout) with plain convs: exportable
+    plain = build_model(
+        "visdrone",
+        [
+            "model.backbone={name: dla_tiny, dcn: false}",
+            "data.input_size=[64,96]",
+            "model.head_conv=16",
+        ],
+    )
+    assert export_onnx(plain, tmp_path / "plain.onnx").stat().st_size > 0
 
 
 def test_track_a_video_file(trained, tmp_path):

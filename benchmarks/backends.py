@@ -1,0 +1,238 @@
+"""Tracking backends side by side: frames/s of the streaming step, and what each does to tracks.
+
+Usage::
+
+    python benchmarks/backends.py                        # synthetic recipe + DLA-34 at 608x1088
+    python benchmarks/backends.py --configs synthetic    # the small one only (seconds)
+    python benchmarks/backends.py --ckpt runs/fit/synthetic/checkpoints/best.ckpt \\
+        --data data/synthetic-test                       # + tracks of each backend, scored
+    python benchmarks/backends.py --device cuda          # on a GPU
+
+**Speed.** The backends are the streaming models ``stcmot track`` can run
+(:mod:`stcmot.runtime`): PyTorch eager in fp32, PyTorch with bf16 autocast (and fp16 on a
+GPU), and ONNX Runtime with the graph ``stcmot export`` writes. Each is timed on the whole
+streaming step (letterbox, network, decode, undoing the letterbox: what tracking pays per
+frame), batch 1, with random weights from the recipe's registry build, on a frame of the
+input size. The backends run interleaved, round after round, in one process, so that machine
+noise hits them alike; the table gives the median over rounds and the ratio to eager fp32 is
+the median of per-round ratios. Every backend runs on the same torch thread count (ONNX
+Runtime gets ``torch.get_num_threads()`` intra-op threads).
+
+Configs: ``synthetic`` (the bundled synthetic recipe at its input size) and ``dla34``
+(``visdrone``, DLA-34 with ``dcn: false``, which ONNX can export, at 608x1088).
+
+**Tracks.** With ``--ckpt`` and ``--data``, the data set is tracked with each backend (the
+checkpoint's recipe, tracker and decode), every result scored with the checkpoint's protocol;
+the table gives MOTA / IDF1, their differences to fp32, and how many result files are
+identical to fp32's byte for byte.
+
+Writes ``--json`` (default ``benchmarks/results/backends/<date>.json``) after each part.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _common import conditions, fmt_size, median, table, write_json  # noqa: E402
+
+CONFIGS = {
+    "synthetic": ("synthetic", [], None),
+    "dla34": ("visdrone", ["model.backbone.dcn=false", "model.backbone.weights=null"], (608, 1088)),
+}
+
+
+def backends(device: str) -> list[tuple[str, str]]:
+    """(name, precision) of each PyTorch backend on ``device``, then ONNX Runtime."""
+    rows = [("torch fp32", "32"), ("torch bf16", "bf16")]
+    if device.startswith("cuda"):
+        rows.append(("torch fp16", "16"))
+    return rows + [("onnxruntime", "onnx")]
+
+
+def build(config: str, device: str, tmp: Path):
+    """The streaming models of one config: ``{name: model}`` and the input size."""
+    import torch
+
+    import stcmot
+    from stcmot.export import export_onnx
+    from stcmot.runtime import OnnxModel, TorchModel
+
+    recipe, overrides, size = CONFIGS[config]
+    if size is not None:
+        overrides = [*overrides, f"data.input_size=[{size[0]},{size[1]}]"]
+    models = {}
+    for name, precision in backends(device):
+        torch.manual_seed(0)
+        net = stcmot.build_model(recipe, overrides).eval()
+        if precision == "onnx":
+            path = export_onnx(net, tmp / f"{config}.onnx")
+            models[name] = OnnxModel(path, device=device)
+        else:
+            models[name] = TorchModel(net, device=device, precision=precision)
+    return models, net.input_size
+
+
+def time_config(config: str, device: str, rounds: int, frames: int, tmp: Path) -> list[dict]:
+    import numpy as np
+    import torch
+
+    models, (h, w) = build(config, device, tmp)
+    rng = np.random.default_rng(0)
+    clip = [rng.integers(0, 255, (h, w, 3), dtype=np.uint8) for _ in range(frames)]
+    sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
+    for m in models.values():  # warm-up: first calls allocate, pick kernels, build the state
+        m.reset()
+        for f in clip[:2]:
+            m.step(f)
+    seconds: dict[str, list[float]] = {name: [] for name in models}
+    for _ in range(rounds):
+        for name, m in models.items():
+            m.reset()
+            sync()
+            start = time.perf_counter()
+            for f in clip:
+                m.step(f)
+            sync()
+            seconds[name].append((time.perf_counter() - start) / len(clip))
+    base = seconds["torch fp32"]
+    rows = []
+    for name, m in models.items():
+        ratios = [b / s for b, s in zip(base, seconds[name], strict=True)]
+        rows.append(
+            {
+                "config": config,
+                "input": fmt_size((h, w)),
+                "backend": name,
+                "runs": m.describe(),
+                "ms_per_frame": 1000 * median(seconds[name]),
+                "frames_per_s": 1.0 / median(seconds[name]),
+                "vs_eager_fp32": median(ratios),
+            }
+        )
+    return rows
+
+
+def track_with_each(ckpt: str, data: str, device: str, tmp: Path) -> list[dict]:
+    """Track ``data`` with every backend; score each; compare files with fp32's."""
+    from omegaconf import OmegaConf
+
+    from stcmot.eval import evaluate
+    from stcmot.export import export_onnx
+    from stcmot.models import load_model
+    from stcmot.track import track
+
+    onnx_path = export_onnx(load_model(ckpt, device="cpu"), tmp / "ckpt.onnx")
+    protocol = OmegaConf.load(Path(ckpt).parents[1] / "config.yaml").eval.protocol
+    rows, reference = [], None
+    for name, precision in backends(device):
+        out = tmp / name.replace(" ", "-")
+        start = time.perf_counter()
+        if precision == "onnx":
+            track(data, onnx=onnx_path, device=device, out=out, progress=False)
+        else:
+            track(data, ckpt=ckpt, device=device, precision=precision, out=out, progress=False)
+        seconds = time.perf_counter() - start
+        files = {p.name: p.read_bytes() for p in sorted(out.glob("*.txt"))}
+        if reference is None:
+            reference = files
+        res = evaluate(data, out, protocol).overall
+        same = sum(files.get(k) == v for k, v in reference.items())
+        rows.append(
+            {
+                "backend": name,
+                "MOTA": res.mota * 100,
+                "IDF1": res.idf1 * 100,
+                "identical_files": f"{same}/{len(reference)}",
+                "seconds": seconds,
+            }
+        )
+    for r in rows:
+        r["dMOTA"] = r["MOTA"] - rows[0]["MOTA"]
+        r["dIDF1"] = r["IDF1"] - rows[0]["IDF1"]
+    return rows
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--configs", default="synthetic,dla34", help="synthetic, dla34")
+    parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N")
+    parser.add_argument("--rounds", type=int, default=3)
+    parser.add_argument("--frames", type=int, default=None, help="frames per round (8; dla34 3)")
+    parser.add_argument("--ckpt", help="a trained checkpoint: also compare the tracks")
+    parser.add_argument("--data", help="the data set its tracks are scored on (with --ckpt)")
+    parser.add_argument("--json", type=Path, help="output (benchmarks/results/backends/...)")
+    args = parser.parse_args(argv)
+    import torch
+
+    configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+    unknown = [c for c in configs if c not in CONFIGS]
+    if unknown or bool(args.ckpt) != bool(args.data):
+        parser.error(f"unknown config {unknown}" if unknown else "--ckpt and --data go together")
+    out = (
+        args.json
+        or Path(__file__).parent / "results" / "backends" / f"{time.strftime('%Y-%m-%d')}.json"
+    )
+    doc = {
+        "conditions": conditions(args.device, torch.get_num_threads()),
+        "speed": [],
+        "tracks": [],
+    }
+    print(doc["conditions"])
+    with tempfile.TemporaryDirectory() as tmp:
+        for config in configs:
+            frames = args.frames or (3 if config == "dla34" else 8)
+            doc["speed"] += time_config(config, args.device, args.rounds, frames, Path(tmp))
+            write_json(out, doc)
+        print(
+            table(
+                ["config", "input", "backend", "ms/frame", "frames/s", "x eager fp32"],
+                [
+                    [
+                        r["config"],
+                        r["input"],
+                        r["backend"],
+                        r["ms_per_frame"],
+                        r["frames_per_s"],
+                        r["vs_eager_fp32"],
+                    ]
+                    for r in doc["speed"]
+                ],
+                title="Streaming step per backend (median of rounds)",
+            )
+        )
+        if args.ckpt:
+            doc["tracks"] = track_with_each(args.ckpt, args.data, args.device, Path(tmp))
+            doc["tracks_of"] = {"ckpt": args.ckpt, "data": args.data}
+            write_json(out, doc)
+            print(
+                table(
+                    ["backend", "MOTA", "IDF1", "dMOTA", "dIDF1", "files = fp32's", "seconds"],
+                    [
+                        [
+                            r["backend"],
+                            r["MOTA"],
+                            r["IDF1"],
+                            r["dMOTA"],
+                            r["dIDF1"],
+                            r["identical_files"],
+                            r["seconds"],
+                        ]
+                        for r in doc["tracks"]
+                    ],
+                    title=f"Tracks of {args.ckpt} on {args.data} per backend",
+                )
+            )
+    print(f"wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
