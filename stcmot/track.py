@@ -63,8 +63,10 @@ def track_source(
     categories: np.ndarray | None = None,
     progress: bool = True,
     keep_embeddings: bool = False,
+    on_frame=None,
 ) -> SequenceResult:
-    """Step every frame 1..N of one sequence through the model (optional) and the tracker."""
+    """Step every frame 1..N of one sequence through the model (optional) and the tracker
+    (``on_frame()`` is called after each frame: a progress display elsewhere)."""
     tracker.reset()
     if net is not None:
         net.reset()
@@ -97,6 +99,8 @@ def track_source(
                 embs.append(e)
         if bar is not None:
             bar.update(1)
+        if on_frame is not None:
+            on_frame()
     seconds = time.perf_counter() - start
     if bar is not None:
         bar.close()
@@ -185,6 +189,8 @@ def run_tracking(
     resume: bool = False,
     progress: bool = True,
     video: bool = False,
+    on_frame=None,
+    quiet: bool = False,
 ) -> list[SequenceResult]:
     """Track every source and write ``<out_dir>/<seq>.txt`` for each (atomically).
 
@@ -192,6 +198,8 @@ def run_tracking(
     has been tracked, so a run that fails at once leaves nothing behind. With ``video``, each
     sequence also gets ``<seq>.mp4`` (boxes, ids, trails), ``<seq>_strip.png`` (sample frames)
     and, with a model, ``<seq>_embeddings.png`` (the identities' embeddings projected to 2-D).
+    ``on_frame``: called after each frame; ``quiet``: no line per sequence (a worker's parent
+    prints them).
     """
     if video and any(src.frames is None for src in sources):
         raise StcmotError(
@@ -209,7 +217,13 @@ def run_tracking(
             )
             continue
         res = track_source(
-            src, tracker, net, categories=categories, progress=progress, keep_embeddings=video
+            src,
+            tracker,
+            net,
+            categories=categories,
+            progress=progress,
+            keep_embeddings=video,
+            on_frame=on_frame,
         )
         if folder is None:
             folder = Path(out_dir())
@@ -239,10 +253,11 @@ def run_tracking(
             if res.embeddings is not None and len(res.embeddings):
                 _plot_embeddings(src, res, folder / f"{src.name}_embeddings.png")
         fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
-        print(
-            f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, {fps:.1f} frames/s -> {target}",
-            file=sys.stderr,
-        )
+        if not quiet:
+            print(
+                f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, {fps:.1f} frames/s -> {target}",
+                file=sys.stderr,
+            )
         done.append(res)
     return done
 
@@ -404,6 +419,7 @@ def track(
     onnx: str | os.PathLike | None = None,
     device: str = "auto",
     precision: str = "auto",
+    workers: int = 1,
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
     a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
@@ -435,6 +451,9 @@ def track(
             ``cpu``, ``cuda``, ``cuda:N``.
         precision: ``auto`` (what the device computes natively: bf16 on a GPU or a CPU with
             native bf16, else fp32), ``32``, ``bf16`` or ``16``; an ONNX graph runs in fp32.
+        workers: track the sequences over this many processes (:mod:`stcmot.parallel`; the
+            files equal one process's). Under ``torchrun`` each rank takes its share instead
+            (``out`` is then required).
 
     Returns:
         The results folder, or None when nothing was tracked.
@@ -461,21 +480,47 @@ def track(
             "track the images with --source"
         )
     _refuse_unused_overrides(overrides, bool(model))  # before the model is loaded
+    from stcmot.parallel import check_workers, distributed_rank
+
+    check_workers(workers)
+    rank = distributed_rank()
+    if rank is not None and out is None:
+        raise StcmotError(
+            "stcmot track under torchrun: give --out (one results folder all ranks write to)"
+        )
     sources = model_sources(source) if source else detection_sources(detections)
+    if rank is not None:  # torchrun: this rank's share of the sequences, in this process
+        from stcmot.parallel import split_balanced
+
+        share = split_balanced({s.name: s.num_frames for s in sources}, rank[1])[rank[0]]
+        sources = [s for s in sources if s.name in share]
+        print(f"stcmot: rank {rank[0]} of {rank[1]}: {len(sources)} sequence(s)", file=sys.stderr)
     net = None
     if model:
-        from stcmot.runtime import open_model
+        from stcmot.runtime import open_model, resolve_device, resolve_inference_precision
 
         if onnx and not is_onnx_path(onnx):
             raise StcmotError("--onnx: expected an .onnx file from stcmot export", file=onnx)
-        net = open_model(model, device=device, precision=precision)
+        if workers > 1:  # the workers load it where they run; here only its recipe is read
+            resolve_inference_precision(precision, resolve_device(device))
+            net = open_model(
+                model, device="cpu", precision="32" if not is_onnx_path(model) else "auto"
+            )
+        else:
+            if rank is not None and str(device).lower() == "auto":
+                import torch
+
+                if torch.cuda.is_available():  # torchrun: one GPU per local rank
+                    device = f"cuda:{rank[2] % torch.cuda.device_count()}"
+            net = open_model(model, device=device, precision=precision)
         if net.recipe is None and not recipe and net.backend == "onnx":
             raise StcmotError(
                 "this ONNX file has no stcmot metadata (exported by an older version): pass "
                 "the recipe it was trained with (--recipe), or export it again",
                 file=model,
             )
-        print(f"stcmot: tracking with {net.describe()}", file=sys.stderr)
+        if workers == 1:
+            print(f"stcmot: tracking with {net.describe()}", file=sys.stderr)
     elif device != "auto" or precision != "auto":
         raise StcmotError(
             "stcmot track: --device and --precision are for a model; --detections need none"
@@ -506,12 +551,36 @@ def track(
         return made[0]
 
     resolved = OmegaConf.to_container(cfg, resolve=True)
+    categories = categories_of(resolved) if net is not None else None
+    if workers > 1:
+        return _track_in_workers(
+            sources,
+            workers,
+            out=out,
+            make_folder=make_folder,
+            made=made,
+            resume=resume,
+            progress=progress,
+            job_args=dict(
+                source=None if source is None else str(source),
+                detections=None if detections is None else str(detections),
+                model=None if model is None else str(model),
+                device=str(device),
+                precision=str(precision),
+                tracker=resolved["tracker"],
+                decode=resolved["model"].get("decode") if net is not None else None,
+                categories=None if categories is None else [int(c) for c in categories],
+                imports=list(resolved.get("imports") or []),
+                format=format,
+                video=video,
+            ),
+        )
     run_tracking(
         sources,
         resolved["tracker"],
         Path(out) if out else make_folder,
         net=net,
-        categories=categories_of(resolved) if net is not None else None,
+        categories=categories,
         fmt=format,
         resume=resume,
         progress=progress,
@@ -520,3 +589,27 @@ def track(
     if out:
         return Path(out)
     return made[0] if made else None
+
+
+def _track_in_workers(sources, workers, *, out, make_folder, made, resume, progress, job_args):
+    """:func:`track`'s ``workers > 1`` path: the sequences still to do, over the workers."""
+    from stcmot.parallel import Job, track_in_workers
+
+    todo = []
+    for src in sources:
+        target = None if out is None else Path(out) / f"{src.name}.txt"
+        if resume and target is not None and target.is_file():
+            print(f"{src.name}: done already, skipped ({target})", file=sys.stderr)
+        else:
+            todo.append(src)
+    if not todo:
+        return Path(out) if out else None
+    folder = Path(out) if out else make_folder()
+    folder.mkdir(parents=True, exist_ok=True)
+    for src in todo:  # what a killed run left half-written
+        for stale in folder.glob(f".{src.name}.txt.*.tmp"):
+            stale.unlink(missing_ok=True)
+    sizes = {s.name: max(1, int(s.num_frames)) for s in todo}
+    print(f"stcmot: tracking {len(todo)} sequence(s) over {workers} workers", file=sys.stderr)
+    track_in_workers(Job(**job_args), list(sizes), sizes, folder, workers, progress)
+    return folder

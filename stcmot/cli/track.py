@@ -28,6 +28,12 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         choices=("auto", "32", "bf16", "16"),
         help="inference precision (auto: what the device computes natively; ONNX: 32)",
     )
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=1,
+        help="track the sequences over N processes (files equal one process's)",
+    )
     parser.add_argument("--source", help="video file, image folder or data set root")
     parser.add_argument(
         "--detections", help="MOTChallenge det.txt file or folder (no model needed)"
@@ -63,6 +69,7 @@ def run_cli(args: argparse.Namespace) -> int:
         onnx=args.onnx,
         device=args.device,
         precision=args.precision,
+        workers=args.workers,
         recipe=args.recipe,
         overrides=args.overrides,
         tracker=args.tracker,
