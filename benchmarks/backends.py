@@ -26,6 +26,12 @@ checkpoint's recipe, tracker and decode), every result scored with the checkpoin
 the table gives MOTA / IDF1, their differences to fp32, and how many result files are
 identical to fp32's byte for byte.
 
+**Workers.** With ``--workers``, a synthetic set (4 sequences x 24 frames, 512x320) is
+tracked by the synthetic recipe's network (``--ckpt`` when given, else its untrained export
+through ONNX Runtime) once in one process on every CPU and once over ``--workers`` processes
+of ``cpus / workers`` threads each (``stcmot track --workers``); the table gives the wall
+time of each and whether the files are the same.
+
 Writes ``--json`` (default ``benchmarks/results/backends/<date>.json``) after each part.
 """
 
@@ -160,6 +166,55 @@ def track_with_each(ckpt: str, data: str, device: str, tmp: Path) -> list[dict]:
     return rows
 
 
+def workers_check(ckpt: str | None, workers: int, tmp: Path) -> list[dict]:
+    """Wall time of one process on every CPU against ``workers`` processes (whole runs)."""
+    import torch
+    from omegaconf import OmegaConf
+
+    import stcmot
+    from stcmot.export import export_onnx
+    from stcmot.synth import SynthConfig, synthesize
+    from stcmot.track import track
+
+    data = tmp / "workers-data"
+    synthesize(data, SynthConfig(sequences=4, frames=24, size=(512, 320), seed=9))
+    if ckpt:
+        model = {"ckpt": ckpt, "precision": "32"}
+    else:
+        torch.manual_seed(0)
+        net = stcmot.build_model("synthetic").eval()
+        recipe = stcmot.load_recipe("synthetic", check_trainer=False)
+        net.recipe = OmegaConf.to_container(recipe, resolve=True)
+        model = {"onnx": export_onnx(net, tmp / "workers.onnx")}
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    rows, reference = [], None
+    for n in (1, workers):
+        out = tmp / f"workers-{n}"
+        threads = torch.get_num_threads()
+        if n == 1:
+            torch.set_num_threads(cpus)
+        start = time.perf_counter()
+        try:
+            track(data, out=out, progress=False, workers=n, device="cpu", **model)
+        finally:
+            torch.set_num_threads(threads)
+        seconds = time.perf_counter() - start
+        files = {p.name: p.read_bytes() for p in sorted(out.glob("*.txt"))}
+        reference = reference or files
+        rows.append(
+            {
+                "processes": n,
+                "threads_each": cpus if n == 1 else max(1, cpus // n),
+                "seconds": seconds,
+                "frames_per_s": 96 / seconds,
+                "same_files": files == reference,
+            }
+        )
+    for r in rows:
+        r["speedup"] = rows[0]["seconds"] / r["seconds"]
+    return rows
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--configs", default="synthetic,dla34", help="synthetic, dla34")
@@ -168,6 +223,9 @@ def main(argv=None) -> int:
     parser.add_argument("--frames", type=int, default=None, help="frames per round (8; dla34 3)")
     parser.add_argument("--ckpt", help="a trained checkpoint: also compare the tracks")
     parser.add_argument("--data", help="the data set its tracks are scored on (with --ckpt)")
+    parser.add_argument(
+        "--workers", type=int, default=0, help="also time N worker processes against one"
+    )
     parser.add_argument("--json", type=Path, help="output (benchmarks/results/backends/...)")
     args = parser.parse_args(argv)
     import torch
@@ -228,6 +286,33 @@ def main(argv=None) -> int:
                         for r in doc["tracks"]
                     ],
                     title=f"Tracks of {args.ckpt} on {args.data} per backend",
+                )
+            )
+        if args.workers > 1:
+            doc["workers"] = workers_check(args.ckpt, args.workers, Path(tmp))
+            write_json(out, doc)
+            print(
+                table(
+                    [
+                        "processes",
+                        "threads each",
+                        "seconds",
+                        "frames/s",
+                        "x one process",
+                        "same files",
+                    ],
+                    [
+                        [
+                            r["processes"],
+                            r["threads_each"],
+                            r["seconds"],
+                            r["frames_per_s"],
+                            r["speedup"],
+                            r["same_files"],
+                        ]
+                        for r in doc["workers"]
+                    ],
+                    title="One process against worker processes (stcmot track --workers)",
                 )
             )
     print(f"wrote {out}")

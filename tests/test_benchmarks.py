@@ -75,6 +75,7 @@ def rows(out: str, title: str) -> list[list[str]]:
         "ablation.py",
         "ablation_probe.py",
         "trackers_on_network.py",
+        "backends.py",
     ],
 )
 def test_help(script):
@@ -519,3 +520,33 @@ def test_ablation_tiny(tmp_path):
         )
     ]
     assert "## 8-scene: what the heads compute" in out
+
+
+def test_backends_tiny(tmp_path):
+    out = run(
+        "backends.py",
+        "--configs",
+        "synthetic",
+        "--rounds",
+        "1",
+        "--frames",
+        "1",
+        "--workers",
+        "2",
+        "--json",
+        str(tmp_path / "b.json"),
+    )
+    title = "Streaming step per backend"
+    assert columns(out, title) == [
+        "config",
+        "input",
+        "backend",
+        "ms/frame",
+        "frames/s",
+        "x eager fp32",
+    ]
+    assert [r[2] for r in rows(out, title)] == ["torch fp32", "torch bf16", "onnxruntime"]
+    title = "One process against worker processes"
+    assert [r[0] for r in rows(out, title)] == ["1", "2"]
+    assert [r[-1] for r in rows(out, title)] == ["True", "True"]
+    assert (tmp_path / "b.json").is_file()
