@@ -428,7 +428,9 @@ def track(
     and the recipe built (:func:`tracking_recipe`).
 
     Args:
-        source: a video file, an image folder or a data set root (needs ``ckpt``).
+        source: a video file, an image folder or a data set root (needs ``ckpt``), or a live
+            source: a camera index (``"0"``) or a stream URL (``rtsp://``, ``http://``, ...),
+            tracked as frames arrive and written as it goes (:mod:`stcmot.live`).
         detections: a MOTChallenge ``det.txt`` file or a folder of them (no model needed).
         ckpt: the trained checkpoint (a ``.onnx`` file here is read as ``onnx``).
         recipe: the recipe (default: the checkpoint's or the ONNX file's own; for detections,
@@ -488,7 +490,16 @@ def track(
         raise StcmotError(
             "stcmot track under torchrun: give --out (one results folder all ranks write to)"
         )
-    sources = model_sources(source) if source else detection_sources(detections)
+    from stcmot.live import check_live_options, is_live_source, live_name
+
+    live = bool(source) and is_live_source(source)
+    if live:  # a camera index or a stream URL: tracked as it arrives (stcmot.live)
+        check_live_options(workers=workers, video=video, resume=resume, model=model)
+        if rank is not None:
+            raise StcmotError("a live source is one stream: track it without torchrun")
+        sources = [Source(live_name(source), 0, None)]
+    else:
+        sources = model_sources(source) if source else detection_sources(detections)
     if rank is not None:  # torchrun: this rank's share of the sequences, in this process
         from stcmot.parallel import split_balanced
 
@@ -552,6 +563,20 @@ def track(
 
     resolved = OmegaConf.to_container(cfg, resolve=True)
     categories = categories_of(resolved) if net is not None else None
+    if live:
+        from stcmot.live import track_live
+
+        folder = Path(out) if out else make_folder()
+        track_live(
+            source,
+            build_tracker(resolved["tracker"]),
+            net,
+            folder / f"{sources[0].name}.txt",
+            categories=categories,
+            fmt=format,
+            progress=progress,
+        )
+        return folder
     if workers > 1:
         return _track_in_workers(
             sources,

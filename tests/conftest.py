@@ -34,3 +34,26 @@ def _user_imports_stay_in_their_test():
     yield
     imports._IMPORTED.clear()
     imports._IMPORTED.update(before)
+
+
+@pytest.fixture(scope="session")
+def peaked_onnx(tmp_path_factory) -> Path:
+    """An exported tiny synthetic-recipe network (input 64x96) with its recipe in the file:
+    untrained, but with boxes of a few cells and a heatmap with distinct peaks, so that it
+    gives many arbitrary boxes that any numeric difference between two runs would move."""
+    pytest.importorskip("onnxruntime")
+    import torch
+    from omegaconf import OmegaConf
+
+    from stcmot import build_model, load_recipe
+    from stcmot.export import export_onnx
+
+    tiny = ["model.backbone={name: tiny}", "model.head_conv=16", "data.input_size=[64,96]"]
+    torch.manual_seed(0)
+    net = build_model("synthetic", tiny).eval()
+    with torch.no_grad():
+        net.det.wh[-1].bias.fill_(4.0)
+        net.det.hm[-1].weight.mul_(30.0)
+    recipe = load_recipe("synthetic", [*tiny, "tracker.track_thresh=0.2"], check_trainer=False)
+    net.recipe = OmegaConf.to_container(recipe, resolve=True)
+    return export_onnx(net, tmp_path_factory.mktemp("peaked") / "m.onnx")

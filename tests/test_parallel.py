@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import torch
 
-from stcmot import build_model, load_sequences
+from stcmot import load_sequences
 from stcmot.cli import main
 from stcmot.parallel import split_balanced
 from stcmot.synth import SynthConfig, synthesize
@@ -22,12 +22,9 @@ def _files(folder):
 
 
 @pytest.fixture(scope="module")
-def data(tmp_path_factory):
-    """Four short sequences, their noisy detection files, and an exported model with distinct
-    heatmap peaks (untrained: many arbitrary boxes, which any numeric difference would move)."""
-    pytest.importorskip("onnxruntime")
-    from stcmot.export import export_onnx
-
+def data(tmp_path_factory, peaked_onnx):
+    """Four short sequences, their noisy detection files, and an exported model
+    (``peaked_onnx``: many arbitrary boxes, which any numeric difference would move)."""
     root = tmp_path_factory.mktemp("par")
     synthesize(root / "data", SynthConfig(sequences=4, frames=8, size=(192, 128), seed=21))
     dets = root / "dets"
@@ -40,19 +37,7 @@ def data(tmp_path_factory):
             [a.frame, -np.ones(n), a.boxes + rng.normal(0, 0.5, (n, 4)), rng.uniform(0.5, 1, n)]
         )
         np.savetxt(dets / f"{s.name}.txt", rows, fmt="%.3f", delimiter=",")
-    from omegaconf import OmegaConf
-
-    from stcmot import load_recipe
-
-    tiny = ["model.backbone={name: tiny}", "model.head_conv=16", "data.input_size=[64,96]"]
-    torch.manual_seed(0)
-    net = build_model("synthetic", tiny).eval()
-    with torch.no_grad():
-        net.det.wh[-1].bias.fill_(4.0)
-        net.det.hm[-1].weight.mul_(30.0)
-    recipe = load_recipe("synthetic", [*tiny, "tracker.track_thresh=0.2"], check_trainer=False)
-    net.recipe = OmegaConf.to_container(recipe, resolve=True)
-    export_onnx(net, root / "m.onnx")
+    (root / "m.onnx").symlink_to(peaked_onnx)
     return root
 
 

@@ -34,7 +34,11 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         default=1,
         help="track the sequences over N processes (files equal one process's)",
     )
-    parser.add_argument("--source", help="video file, image folder or data set root")
+    parser.add_argument(
+        "--source",
+        help="video file, image folder or data set root; or live: a camera index (0) or a "
+        "stream URL (rtsp://, http://, ...)",
+    )
     parser.add_argument(
         "--detections", help="MOTChallenge det.txt file or folder (no model needed)"
     )

@@ -263,13 +263,23 @@ def write_results(
         StcmotError: unknown format, mismatched lengths, missing classes for ``visdrone``,
             frames < 1, non-finite or negative-size boxes.
     """
+    text = format_results(frames, ids, boxes_xywh, scores, classes, format, path=path)
+    with atomic_write(path, "w", newline="\n") as fh:
+        fh.write(text)
+
+
+def format_results(
+    frames, ids, boxes_xywh, scores=None, classes=None, format: str = "visdrone", *, path=None
+) -> str:
+    """The text :func:`write_results` writes for these rows (one line each, ``\\n`` ended;
+    empty for no rows): what a live run appends frame by frame. Arguments and errors as
+    :func:`write_results` (``path`` only names the file in errors)."""
     cols = _text_columns(frames, ids, boxes_xywh, scores, classes, format, path)
     n = len(cols[0])
-    with atomic_write(path, "w", newline="\n") as fh:
-        if n:
-            rows = np.stack([*cols, np.full(n, "-1"), np.full(n, "-1")], axis=1)  # (N, 10) str
-            fh.write("\n".join(",".join(r) for r in rows.tolist()))
-            fh.write("\n")
+    if not n:
+        return ""
+    rows = np.stack([*cols, np.full(n, "-1"), np.full(n, "-1")], axis=1)  # (N, 10) str
+    return "\n".join(",".join(r) for r in rows.tolist()) + "\n"
 
 
 def as_written(
