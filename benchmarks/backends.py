@@ -10,7 +10,9 @@ Usage::
 
 **Speed.** The backends are the streaming models ``stcmot track`` can run
 (:mod:`stcmot.runtime`): PyTorch eager in fp32, PyTorch with bf16 autocast (and fp16 on a
-GPU), and ONNX Runtime with the graph ``stcmot export`` writes. Each is timed on the whole
+GPU), with ``--compile`` both again with the backbone ``torch.compile``'d (inductor, weights
+frozen; ``stcmot track --compile``), and ONNX Runtime with the graph ``stcmot export``
+writes. Each is timed on the whole
 streaming step (letterbox, network, decode, undoing the letterbox: what tracking pays per
 frame), batch 1, with random weights from the recipe's registry build, on a frame of the
 input size. The backends run interleaved, round after round, in one process, so that machine
@@ -55,15 +57,17 @@ CONFIGS = {
 }
 
 
-def backends(device: str) -> list[tuple[str, str]]:
-    """(name, precision) of each PyTorch backend on ``device``, then ONNX Runtime."""
-    rows = [("torch fp32", "32"), ("torch bf16", "bf16")]
+def backends(device: str, compiled: bool = False) -> list[tuple[str, str, bool]]:
+    """(name, precision, compiled) of each PyTorch backend on ``device``, then ONNX Runtime."""
+    rows = [("torch fp32", "32", False), ("torch bf16", "bf16", False)]
     if device.startswith("cuda"):
-        rows.append(("torch fp16", "16"))
-    return rows + [("onnxruntime", "onnx")]
+        rows.append(("torch fp16", "16", False))
+    if compiled:
+        rows += [(f"{n} compiled", p, True) for n, p, _ in list(rows)]
+    return rows + [("onnxruntime", "onnx", False)]
 
 
-def build(config: str, device: str, tmp: Path):
+def build(config: str, device: str, tmp: Path, compiled: bool = False):
     """The streaming models of one config: ``{name: model}`` and the input size."""
     import torch
 
@@ -75,29 +79,34 @@ def build(config: str, device: str, tmp: Path):
     if size is not None:
         overrides = [*overrides, f"data.input_size=[{size[0]},{size[1]}]"]
     models = {}
-    for name, precision in backends(device):
+    for name, precision, compile in backends(device, compiled):
         torch.manual_seed(0)
         net = stcmot.build_model(recipe, overrides).eval()
         if precision == "onnx":
             path = export_onnx(net, tmp / f"{config}.onnx")
             models[name] = OnnxModel(path, device=device)
         else:
-            models[name] = TorchModel(net, device=device, precision=precision)
+            models[name] = TorchModel(net, device=device, precision=precision, compile=compile)
     return models, net.input_size
 
 
-def time_config(config: str, device: str, rounds: int, frames: int, tmp: Path) -> list[dict]:
+def time_config(
+    config: str, device: str, rounds: int, frames: int, tmp: Path, compiled: bool = False
+) -> list[dict]:
     import numpy as np
     import torch
 
-    models, (h, w) = build(config, device, tmp)
+    models, (h, w) = build(config, device, tmp, compiled)
     rng = np.random.default_rng(0)
     clip = [rng.integers(0, 255, (h, w, 3), dtype=np.uint8) for _ in range(frames)]
     sync = torch.cuda.synchronize if device.startswith("cuda") else (lambda: None)
-    for m in models.values():  # warm-up: first calls allocate, pick kernels, build the state
+    compile_seconds = {}
+    for name, m in models.items():  # warm-up: allocate, pick kernels, compile, build the state
         m.reset()
+        start = time.perf_counter()
         for f in clip[:2]:
             m.step(f)
+        compile_seconds[name] = time.perf_counter() - start
     seconds: dict[str, list[float]] = {name: [] for name in models}
     for _ in range(rounds):
         for name, m in models.items():
@@ -121,6 +130,7 @@ def time_config(config: str, device: str, rounds: int, frames: int, tmp: Path) -
                 "ms_per_frame": 1000 * median(seconds[name]),
                 "frames_per_s": 1.0 / median(seconds[name]),
                 "vs_eager_fp32": median(ratios),
+                "warmup_seconds": compile_seconds[name],
             }
         )
     return rows
@@ -138,7 +148,7 @@ def track_with_each(ckpt: str, data: str, device: str, tmp: Path) -> list[dict]:
     onnx_path = export_onnx(load_model(ckpt, device="cpu"), tmp / "ckpt.onnx")
     protocol = OmegaConf.load(Path(ckpt).parents[1] / "config.yaml").eval.protocol
     rows, reference = [], None
-    for name, precision in backends(device):
+    for name, precision, _ in backends(device):
         out = tmp / name.replace(" ", "-")
         start = time.perf_counter()
         if precision == "onnx":
@@ -224,6 +234,9 @@ def main(argv=None) -> int:
     parser.add_argument("--ckpt", help="a trained checkpoint: also compare the tracks")
     parser.add_argument("--data", help="the data set its tracks are scored on (with --ckpt)")
     parser.add_argument(
+        "--compile", action="store_true", help="also the torch.compile'd (frozen) backbones"
+    )
+    parser.add_argument(
         "--workers", type=int, default=0, help="also time N worker processes against one"
     )
     parser.add_argument("--json", type=Path, help="output (benchmarks/results/backends/...)")
@@ -247,11 +260,13 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for config in configs:
             frames = args.frames or (3 if config == "dla34" else 8)
-            doc["speed"] += time_config(config, args.device, args.rounds, frames, Path(tmp))
+            doc["speed"] += time_config(
+                config, args.device, args.rounds, frames, Path(tmp), args.compile
+            )
             write_json(out, doc)
         print(
             table(
-                ["config", "input", "backend", "ms/frame", "frames/s", "x eager fp32"],
+                ["config", "input", "backend", "ms/frame", "frames/s", "x eager fp32", "warm-up s"],
                 [
                     [
                         r["config"],
@@ -260,6 +275,7 @@ def main(argv=None) -> int:
                         r["ms_per_frame"],
                         r["frames_per_s"],
                         r["vs_eager_fp32"],
+                        r["warmup_seconds"],
                     ]
                     for r in doc["speed"]
                 ],

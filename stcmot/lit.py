@@ -207,8 +207,10 @@ class STCMOTModule(L.LightningModule):
         )
 
     def on_validation_epoch_end(self) -> None:
+        # torchmetrics' compute() gathers every rank's states: the values are global and equal
+        # on all ranks (sync_dist averages equal numbers, and tells Lightning they are synced)
         scores = self.val_detection.compute()
-        self.log_dict({f"val/{k}": v for k, v in scores.items()})
+        self.log_dict({f"val/{k}": v for k, v in scores.items()}, sync_dist=True)
         self.val_detection.reset()
         ap = self.val_map.compute()
         metrics = {"val/mAP": ap["map"], "val/mAP_50": ap["map_50"]}
@@ -216,7 +218,7 @@ class STCMOTModule(L.LightningModule):
         if classes is not None and ap["map_per_class"].numel() == classes.numel():
             for c, value in zip(classes.reshape(-1), ap["map_per_class"].reshape(-1), strict=True):
                 metrics[f"val/AP_class{int(c)}"] = value
-        self.log_dict({k: v.float() for k, v in metrics.items()})
+        self.log_dict({k: v.float() for k, v in metrics.items()}, sync_dist=True)
         self.val_map.reset()
 
     def configure_optimizers(self):

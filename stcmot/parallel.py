@@ -43,6 +43,7 @@ class Job:
     imports: list[str] = field(default_factory=list)  # user code the plugins come from
     format: str = "visdrone"
     video: bool = False
+    compile: bool = False
 
 
 def distributed_rank() -> tuple[int, int, int] | None:
@@ -81,7 +82,9 @@ def open_job_model(job: Job, device: Any | None = None):
         return None
     from stcmot.runtime import open_model
 
-    net = open_model(job.model, device=device or job.device, precision=job.precision)
+    net = open_model(
+        job.model, device=device or job.device, precision=job.precision, compile=job.compile
+    )
     if job.decode is not None:
         net.configure_decode(job.decode)
     return net

@@ -130,19 +130,35 @@ class TorchModel:
         precision: ``auto``, ``32``, ``bf16`` or ``16`` (:func:`resolve_inference_precision`);
             16-bit precisions run the network under autocast (the modules that need fp32, such
             as TEBM's descriptor, keep it) with channels-last memory, as training does.
+        compile: compile the backbone with ``torch.compile`` (inductor, weights frozen into
+            the graph, channels-last). The first frame pays the compilation (about 20 s for
+            DLA-34 on a 2-core CPU; again for another input size); the network is then for
+            tracking only (its backbone is the compiled wrapper).
     """
 
     backend = "torch"
 
-    def __init__(self, net, *, device: Any = "auto", precision: Any = "auto") -> None:
+    def __init__(
+        self, net, *, device: Any = "auto", precision: Any = "auto", compile: bool = False
+    ) -> None:
         import torch
 
         self.device = resolve_device(device)
         self.precision = resolve_inference_precision(precision, self.device)
         self.net = net.to(self.device).eval()
-        if self.precision != "32":
+        self.compiled = bool(compile)
+        if self.precision != "32" or self.compiled:
             self.net = self.net.to(memory_format=torch.channels_last)
         self._dtype = {"bf16": torch.bfloat16, "16": torch.float16}.get(self.precision)
+        if self.compiled:
+            # inductor with freezing: the weights become constants of the compiled graph, which
+            # folds BatchNorm into the convolutions and picks prepacked kernels; the backbone is
+            # where the time goes (the heads and the decode stay eager)
+            import logging
+
+            # "No CUDA runtime is found" from the C++ toolchain probe: not the user's concern
+            logging.getLogger("torch.utils.cpp_extension").setLevel(logging.ERROR)
+            self.net.backbone = torch.compile(self.net.backbone, options={"freezing": True})
 
     # what tracking reads from a streaming model
     @property
@@ -173,7 +189,8 @@ class TorchModel:
             return self.net.step(image)
 
     def describe(self) -> str:
-        return f"PyTorch on {self.device}, {_PRECISION_WORDS[self.precision]}"
+        compiled = ", compiled" if self.compiled else ""
+        return f"PyTorch on {self.device}, {_PRECISION_WORDS[self.precision]}{compiled}"
 
 
 _PRECISION_WORDS = {"32": "fp32", "bf16": "bf16 autocast", "16": "fp16 autocast"}
@@ -338,6 +355,7 @@ def open_model(
     *,
     device: Any = "auto",
     precision: Any = "auto",
+    compile: bool = False,
 ):
     """A streaming model for tracking from a checkpoint, an ONNX file or a network.
 
@@ -348,6 +366,7 @@ def open_model(
         device: ``auto``, ``cpu``, ``cuda`` or ``cuda:N``.
         precision: ``auto``, ``32``, ``bf16`` or ``16`` (an ONNX graph runs in fp32: ``auto``
             or ``32`` only).
+        compile: ``torch.compile`` the backbone (:class:`TorchModel`; not for ONNX files).
 
     Returns:
         A :class:`TorchModel` or an :class:`OnnxModel`.
@@ -359,11 +378,14 @@ def open_model(
                 f"--precision {precision}: an exported ONNX graph runs in fp32; track the "
                 "checkpoint for bf16 or fp16 (--ckpt with --precision)"
             )
+        if compile:
+            raise StcmotError("--compile is for a checkpoint (PyTorch); an ONNX graph is run as is")
         return OnnxModel(model, device=device)
     if isinstance(model, (str, os.PathLike)):
         from stcmot.models.api import load_model
 
         dev = resolve_device(device)
         resolve_inference_precision(precision, dev)  # a bad value fails before the load
-        return TorchModel(load_model(model, device=dev), device=dev, precision=precision)
-    return TorchModel(model, device=device, precision=precision)
+        net = load_model(model, device=dev)
+        return TorchModel(net, device=dev, precision=precision, compile=compile)
+    return TorchModel(model, device=device, precision=precision, compile=compile)

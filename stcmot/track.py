@@ -420,6 +420,7 @@ def track(
     device: str = "auto",
     precision: str = "auto",
     workers: int = 1,
+    compile: bool = False,
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
     a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
@@ -453,6 +454,8 @@ def track(
             ``cpu``, ``cuda``, ``cuda:N``.
         precision: ``auto`` (what the device computes natively: bf16 on a GPU or a CPU with
             native bf16, else fp32), ``32``, ``bf16`` or ``16``; an ONNX graph runs in fp32.
+        compile: ``torch.compile`` the backbone (PyTorch only; the first frame pays the
+            compilation, :class:`stcmot.runtime.TorchModel`).
         workers: track the sequences over this many processes (:mod:`stcmot.parallel`; the
             files equal one process's). Under ``torchrun`` each rank takes its share instead
             (``out`` is then required).
@@ -523,7 +526,7 @@ def track(
 
                 if torch.cuda.is_available():  # torchrun: one GPU per local rank
                     device = f"cuda:{rank[2] % torch.cuda.device_count()}"
-            net = open_model(model, device=device, precision=precision)
+            net = open_model(model, device=device, precision=precision, compile=compile)
         if net.recipe is None and not recipe and net.backend == "onnx":
             raise StcmotError(
                 "this ONNX file has no stcmot metadata (exported by an older version): pass "
@@ -598,6 +601,7 @@ def track(
                 imports=list(resolved.get("imports") or []),
                 format=format,
                 video=video,
+                compile=compile,
             ),
         )
     run_tracking(

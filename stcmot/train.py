@@ -82,6 +82,13 @@ def out_of_memory_hint(cfg, stage: str):
         ) from None
 
 
+# Lightning's names for DDP that finds the parameters a step did not use
+UNUSED_PARAMETERS_STRATEGY = {
+    "ddp": "ddp_find_unused_parameters_true",
+    "ddp_spawn": "ddp_spawn_find_unused_parameters_true",
+}
+
+
 def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
     """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``
     (``fitting``: the training-only ones too, the weight average of ``optim.ema_decay``)."""
@@ -165,6 +172,11 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
 
             rank_zero_info(f"trainer.precision auto: {chosen} on this machine")
         trainer_cfg["precision"] = chosen
+    strategy = trainer_cfg.get("strategy")
+    if isinstance(strategy, str) and strategy in UNUSED_PARAMETERS_STRATEGY:
+        # a batch trains only the ReID classifiers of the classes (and identities) it holds,
+        # so some parameters get no gradient in most steps: DDP must look for them
+        trainer_cfg["strategy"] = UNUSED_PARAMETERS_STRATEGY[strategy]
     plugins = trainer_cfg.pop("plugins", None) or []
     plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
     if not any(_is_checkpoint_io(p) for p in plugins):

@@ -544,6 +544,7 @@ def test_backends_tiny(tmp_path):
         "ms/frame",
         "frames/s",
         "x eager fp32",
+        "warm-up s",
     ]
     assert [r[2] for r in rows(out, title)] == ["torch fp32", "torch bf16", "onnxruntime"]
     title = "One process against worker processes"

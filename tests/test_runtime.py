@@ -195,3 +195,19 @@ def test_torch_model_on_cuda_matches_the_cpu():
         np.testing.assert_allclose(b.scores, a.scores, atol=1e-3)
     half = TorchModel(_net(), device="cuda", precision="auto")
     assert half.precision in ("bf16", "16") and len(half.step(_frames(1)[0])) > 0
+
+
+def test_a_compiled_backbone_steps_as_eager():
+    """``compile=True`` (inductor, weights frozen): the eager network's detections to float
+    rounding, frame after frame (the state between frames is the eager heads')."""
+    eager = TorchModel(_net(), device="cpu", precision="32")
+    compiled = TorchModel(_net(), device="cpu", precision="32", compile=True)
+    assert compiled.compiled and "compiled" in compiled.describe()
+    for m in (eager, compiled):
+        m.configure_decode({"score_threshold": 0.0, "top_k": 20})
+    for frame in _frames(3):
+        a, b = eager.step(frame), compiled.step(frame)
+        np.testing.assert_allclose(b.scores, a.scores, atol=1e-5)
+        np.testing.assert_allclose(b.boxes, a.boxes, atol=1e-3)
+    with pytest.raises(StcmotError, match="--compile is for a checkpoint"):
+        open_model("m.onnx", compile=True)

@@ -59,5 +59,8 @@ def run_cli(args: argparse.Namespace) -> int:
         init=args.ckpt,
         overrides=args.overrides if args.resume else (),
     )
-    print(f"run folder: {run_dir}")
+    from lightning.pytorch.utilities import rank_zero_only
+
+    if rank_zero_only.rank == 0:  # one line for a multi-process fit, not one per process
+        print(f"run folder: {run_dir}")
     return 0

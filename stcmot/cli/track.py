@@ -29,6 +29,11 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         help="inference precision (auto: what the device computes natively; ONNX: 32)",
     )
     parser.add_argument(
+        "--compile",
+        action="store_true",
+        help="torch.compile the backbone (PyTorch; the first frame pays the compilation)",
+    )
+    parser.add_argument(
         "--workers",
         type=int,
         default=1,
@@ -74,6 +79,7 @@ def run_cli(args: argparse.Namespace) -> int:
         device=args.device,
         precision=args.precision,
         workers=args.workers,
+        compile=args.compile,
         recipe=args.recipe,
         overrides=args.overrides,
         tracker=args.tracker,
