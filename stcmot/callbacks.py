@@ -114,8 +114,10 @@ class EMA(WeightAveraging):
 
 class ValidationTracking(L.Callback):
     """Track the validation sequences with the module's network and log ``val/MOTA``,
-    ``val/IDF1`` and ``val/IDSW`` (on rank 0), in memory: the numbers of ``stcmot track`` then
-    ``stcmot eval`` on the same split (:func:`stcmot.track.track_and_evaluate`).
+    ``val/IDF1`` and ``val/IDSW``, in memory: the numbers of ``stcmot track`` then
+    ``stcmot eval`` on the same split (:func:`stcmot.track.track_and_evaluate`). With several
+    processes each tracks its share of the sequences and every rank logs the whole split's
+    scores (a checkpoint can monitor them).
 
     Args:
         root: the validation data set root (images and GT).
@@ -169,9 +171,12 @@ class ValidationTracking(L.Callback):
 
     def on_validation_epoch_end(self, trainer, pl_module) -> None:
         due = self._due(trainer.current_epoch, trainer.max_epochs - 1)
-        if trainer.sanity_checking or not due or not trainer.is_global_zero:
+        if trainer.sanity_checking or not due:
             return
         from stcmot.track import track_and_evaluate
+
+        # several processes: each tracks its share of the sequences, all score the whole set
+        share = (trainer.global_rank, trainer.world_size) if trainer.world_size > 1 else None
 
         net = pl_module.net
         was_training = net.training
@@ -187,13 +192,15 @@ class ValidationTracking(L.Callback):
                     self.protocol,
                     categories=self.categories,
                     sequences=self.sequences,
+                    share=share,
                 )
         finally:
             net.train(was_training)
         o = result.overall
         values = {"val/MOTA": o.mota, "val/IDF1": o.idf1, "val/IDSW": float(o.idsw)}
+        # the same numbers on every rank (so a checkpoint can monitor them there too)
         pl_module.log_dict(
-            {k: float(v) for k, v in values.items() if v is not None}, rank_zero_only=True
+            {k: float(v) for k, v in values.items() if v is not None}, sync_dist=share is not None
         )
 
 

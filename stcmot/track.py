@@ -262,7 +262,9 @@ def run_tracking(
     return done
 
 
-def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None):
+def track_and_evaluate(
+    net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None, share=None
+):
     """Track a data set with a network and score it, in memory (no result files); returns the
     evaluator's ``EvalResult``, the numbers ``stcmot track`` then ``stcmot eval`` give.
 
@@ -273,17 +275,32 @@ def track_and_evaluate(net, gt_root, tracker_spec, protocol: str, *, categories,
         protocol: the evaluation protocol (``visdrone``, ``uavdt``, ``mot``, ``motmetrics``).
         categories: class index -> data set category (:func:`categories_of`).
         sequences: only these sequences (all when None).
+        share: ``(rank, world_size)`` of an initialised ``torch.distributed`` group: this
+            process tracks its share of the sequences (a balanced split by frame count), the
+            results of all ranks are gathered, and every rank returns the same scores.
     """
     from stcmot.data import load_sequences
     from stcmot.eval import evaluate
 
     seqs = load_sequences(gt_root, sequences=sequences)
+    mine = seqs
+    if share is not None and share[1] > 1:
+        from stcmot.parallel import split_balanced
+
+        names = split_balanced({s.name: s.num_frames for s in seqs}, share[1])[share[0]]
+        mine = [s for s in seqs if s.name in names]
     tracker = build_tracker(tracker_spec)
     results = {}
-    for seq in seqs:
+    for seq in mine:
         src = Source(seq.name, seq.num_frames, seq.read_frame, path=Path(gt_root))
         res = track_source(src, tracker, net, categories=categories, progress=False)
         results[seq.name] = res.as_results()
+    if share is not None and share[1] > 1:
+        import torch.distributed as dist
+
+        gathered: list = [None] * share[1]
+        dist.all_gather_object(gathered, results)
+        results = {k: v for part in gathered for k, v in part.items()}
     return evaluate(gt_root, results, protocol, sequences=[s.name for s in seqs])
 
 
