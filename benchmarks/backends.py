@@ -64,6 +64,12 @@ def backends(device: str, compiled: bool = False) -> list[tuple[str, str, bool]]
         rows.append(("torch fp16", "16", False))
     if compiled:
         rows += [(f"{n} compiled", p, True) for n, p, _ in list(rows)]
+    try:
+        import onnx  # noqa: F401
+        import onnxruntime  # noqa: F401
+    except ImportError:  # a machine without the export extra: the PyTorch rows only
+        print("# onnx / onnxruntime not installed: no onnxruntime row", file=sys.stderr)
+        return rows
     return rows + [("onnxruntime", "onnx", False)]
 
 

@@ -89,9 +89,10 @@ UNUSED_PARAMETERS_STRATEGY = {
 }
 
 
-def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
+def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), **overrides: Any):
     """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``
-    (``fitting``: the training-only ones too, the weight average of ``optim.ema_decay``)."""
+    (``fitting``: the training-only ones too, the weight average of ``optim.ema_decay``), and
+    ``extra_callbacks`` after them."""
     import lightning as L
     from lightning.pytorch.callbacks import (
         LearningRateMonitor,
@@ -164,6 +165,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, **overrides: Any):
         # after the tracking callback: its validation tracking runs with the averaged weights,
         # which this one swaps out again at the end of the validation epoch
         callbacks.append(EMA(float(cfg.optim.ema_decay)))
+    callbacks += list(extra_callbacks)
     trainer_cfg = _container(cfg)["trainer"]
     if "precision" in trainer_cfg:  # stcmot's "auto": the fast one on this machine
         chosen = resolve_precision(trainer_cfg)
@@ -202,6 +204,7 @@ def fit(
     overrides=(),
     net=None,
     module=None,
+    callbacks=(),
 ) -> Path:
     """Train a recipe; returns the run folder (``runs/fit/<name>``).
 
@@ -221,6 +224,7 @@ def fit(
         init: a checkpoint whose network weights start the training (an stcmot checkpoint).
         overrides: with ``resume``, ``key=value`` changes to the run's recipe (for example a
             larger ``trainer.max_epochs`` to extend a finished run); saved into its config.yaml.
+        callbacks: Lightning callbacks to add to stcmot's (a timer, your own logging, ...).
     """
     import lightning as L
 
@@ -291,7 +295,7 @@ def fit(
             file=sys.stderr,
             flush=True,
         )
-    trainer = make_trainer(cfg, run_dir, fitting=True)
+    trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
     try:

@@ -76,6 +76,7 @@ def rows(out: str, title: str) -> list[list[str]]:
         "ablation_probe.py",
         "trackers_on_network.py",
         "backends.py",
+        "gpu_train.py",
     ],
 )
 def test_help(script):
@@ -551,3 +552,37 @@ def test_backends_tiny(tmp_path):
     assert [r[0] for r in rows(out, title)] == ["1", "2"]
     assert [r[-1] for r in rows(out, title)] == ["True", "True"]
     assert (tmp_path / "b.json").is_file()
+
+
+def test_gpu_train_tiny_on_the_cpu(tmp_path):
+    """The GPU training check's plumbing: real fits of a few steps in two precisions."""
+    out = run(
+        "gpu_train.py",
+        "--accelerator",
+        "cpu",
+        "--recipe",
+        "synthetic",
+        "--size",
+        "64x96",
+        "--override",
+        "model.backbone={name: tiny}",
+        "--override",
+        "model.head_conv=16",
+        "--override",
+        "data.max_objects=64",
+        "--steps",
+        "12",
+        "--batch",
+        "2",
+        "--precisions",
+        "32-true,bf16-mixed",
+        "--json",
+        str(tmp_path / "t.json"),
+    )
+    title = "12 training steps of synthetic at 64x96, batch 2"
+    body = rows(out, title)
+    assert [r[0] for r in body] == ["32-true", "bf16-mixed"]
+    assert all(r[-2] in ("MET", "NOT MET") for r in body)
+    doc = __import__("json").loads((tmp_path / "t.json").read_text())
+    assert [r["steps"] for r in doc["rows"]] == [12, 12]
+    assert all(r["hm_first10"] > 0 and r["pairs_per_s"] > 0 for r in doc["rows"])
