@@ -13,14 +13,24 @@
 
 Nothing here touches the network: stcmot never downloads weights. A checkpoint is a file the
 user names.
+
+**Loading never runs code from a file unless the user says they trust it.** Every torch file is
+read with ``torch.load(weights_only=True)`` (:func:`safe_load`), which unpickles tensors and
+plain containers only; stcmot's own checkpoints are exactly that. A file whose pickle needs
+anything else (a class, a function: what a code payload is made of, and also what old
+training scripts stored, such as argparse namespaces) is refused in one line naming what it
+holds, unless loading is trusted: ``--trust-checkpoint`` on the CLI, ``trust=True`` in the API,
+or the :func:`trusted` context around any loading code.
 """
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import pickle
-from collections.abc import Iterable, Mapping
+import re
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -38,6 +48,9 @@ __all__ = [
     "load_network_weights",
     "read_training_checkpoint",
     "network_state",
+    "safe_load",
+    "trusted",
+    "UntrustedFileError",
 ]
 
 log = logging.getLogger("stcmot.checkpoints")
@@ -147,19 +160,71 @@ def _strip_module_prefix(state_dict: Mapping[str, torch.Tensor]) -> dict[str, to
     return {(k[7:] if k.startswith("module.") else k): v for k, v in state_dict.items()}
 
 
-def _torch_load(path: Path) -> object:
+class UntrustedFileError(StcmotError):
+    """A checkpoint or weights file that only full unpickling could read (it can run code)."""
+
+
+_TRUST = {"on": False}  # the process's setting: trusted() / --trust-checkpoint
+
+
+@contextlib.contextmanager
+def trusted(enabled: bool = True) -> Iterator[None]:
+    """Within this block, files that need full unpickling are loaded (with a warning) instead
+    of refused: only for files you trust, as opening them can run any code they carry."""
+    before = _TRUST["on"]
+    _TRUST["on"] = bool(enabled) or before
+    try:
+        yield
+    finally:
+        _TRUST["on"] = before
+
+
+def is_trusted() -> bool:
+    return _TRUST["on"]
+
+
+def safe_load(path: str | os.PathLike, *, trust: bool | None = None) -> object:
+    """``torch.load`` of a local file on the CPU with ``weights_only=True``.
+
+    Args:
+        path: the file.
+        trust: load a file that needs full unpickling (runs any code it carries); None: the
+            process's setting (:func:`trusted`, ``--trust-checkpoint``).
+
+    Raises:
+        UntrustedFileError: the file pickles more than tensors and plain containers, and
+            loading is not trusted.
+        Exception: what ``torch.load`` raises for a corrupt or truncated file.
+    """
+    path = Path(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:
-        # The file pickles Python objects besides tensors (old training scripts store argparse
-        # namespaces or numpy scalars). Loading it runs code from the file, so say so.
+        if "unsupported global" not in str(exc).lower():
+            raise  # a broken pickle (corrupt, truncated, another format), not a foreign object
+        what = _unsafe_global(exc)
+        if not (is_trusted() if trust is None else trust):
+            raise UntrustedFileError(
+                f"refused to load: the file pickles {what}, and unpickling that runs code "
+                "from the file; if you trust where it came from, pass --trust-checkpoint "
+                "(Python: trust=True, or stcmot.checkpoints.trusted())",
+                file=path,
+            ) from None
         log.warning(
-            "%s holds pickled Python objects besides tensors (%s); loading it with "
-            "weights_only=False, which executes code from the file: use only files you trust",
+            "%s pickles %s: loading it with full unpickling because it is trusted "
+            "(--trust-checkpoint / trust=True), which runs any code the file carries",
             path,
-            str(exc).splitlines()[0] if str(exc) else type(exc).__name__,
+            what,
         )
         return torch.load(path, map_location="cpu", weights_only=False)
+
+
+def _unsafe_global(exc: BaseException) -> str:
+    """What a ``weights_only`` load refused, in words (torch names the global)."""
+    m = re.search(r"GLOBAL ([\w.]+)", str(exc))
+    if m:
+        return f"Python object {m.group(1)!r} besides tensors"
+    return "Python objects besides tensors"
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
@@ -167,10 +232,11 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
 
     A torch file may hold a bare state dict or a dict with a ``state_dict`` key (CenterNet,
     FairMOT, STCMOT, Lightning) or a ``model`` key; ``module.`` prefixes are removed. Torch
-    files are read with ``weights_only=True`` first; a file that needs full unpickling is read
-    again with a warning.
+    files are read with ``weights_only=True`` (:func:`safe_load`): a file that needs full
+    unpickling is refused unless loading is trusted.
 
     Raises:
+        UntrustedFileError: the file needs full unpickling and is not trusted.
         StcmotError: the file is missing, unreadable, or holds no state dict.
     """
     p = Path(path).expanduser()
@@ -182,7 +248,9 @@ def read_checkpoint(path: str | os.PathLike) -> dict[str, torch.Tensor]:
 
             obj: object = load_file(str(p), device="cpu")
         else:
-            obj = _torch_load(p)
+            obj = safe_load(p)
+    except UntrustedFileError:
+        raise
     except Exception as exc:  # corrupt, truncated, or not a checkpoint at all
         kind = "safetensors" if p.suffix == ".safetensors" else "torch"
         raise StcmotError(
@@ -331,21 +399,28 @@ def network_state(state_dict: Mapping[str, torch.Tensor]) -> dict[str, torch.Ten
     return {k[n:]: v for k, v in state_dict.items() if k.startswith(NET_PREFIX)}
 
 
-def read_training_checkpoint(path: str | os.PathLike) -> dict:
-    """A checkpoint written by ``stcmot fit`` (its recipe, identities and weights).
+def read_training_checkpoint(path: str | os.PathLike, *, trust: bool | None = None) -> dict:
+    """A checkpoint written by ``stcmot fit`` (its recipe, identities and weights), read with
+    ``weights_only=True`` (stcmot's checkpoints hold tensors and plain containers only).
+
+    Args:
+        path: the checkpoint.
+        trust: load it even if it needs full unpickling (None: the process's setting,
+            :func:`trusted`).
 
     Raises:
+        UntrustedFileError: the file needs full unpickling and is not trusted.
         StcmotError: not a file, not a checkpoint, or not one of stcmot's.
     """
-    import torch
-
     path = Path(path)
     if not path.is_file():
         raise StcmotError("checkpoint not found", file=path)
     if path.stat().st_size == 0:
         raise StcmotError("cannot read checkpoint: the file is empty (0 bytes)", file=path)
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+        ckpt = safe_load(path, trust=trust)
+    except UntrustedFileError:
+        raise
     except Exception as exc:  # truncated, corrupt or not a torch file
         raise StcmotError(
             f"cannot read checkpoint: truncated, corrupt or not a torch file "

@@ -183,14 +183,14 @@ def track_live(
                     bar.set_postfix(dropped=reader.received - stats.tracked, refresh=False)
     except KeyboardInterrupt:
         stats.received, stats.seconds = reader.received, time.perf_counter() - start
-        _report(source, stats, target, interrupted=True)
+        _report(source, stats, target, interrupted=True, how=getattr(net, "describe", str)())
         raise
     finally:
         if bar is not None:
             bar.close()
         reader.close()
     stats.received, stats.seconds = reader.received, time.perf_counter() - start
-    _report(source, stats, target)
+    _report(source, stats, target, how=net.describe() if hasattr(net, "describe") else "")
     return stats
 
 
@@ -204,13 +204,16 @@ def _bar(enabled: bool):
     return tqdm(desc="live", unit="frame", file=sys.stderr)
 
 
-def _report(source, stats: LiveStats, target: Path, interrupted: bool = False) -> None:
+def _report(
+    source, stats: LiveStats, target: Path, interrupted: bool = False, how: str = ""
+) -> None:
     fps = stats.tracked / stats.seconds if stats.seconds > 0 else float("inf")
     share = 100 * stats.dropped / stats.received if stats.received else 0.0
     end = "interrupted" if interrupted else "stream ended"
     print(
         f"{live_name(source)}: {end}: {stats.received} frames received, {stats.tracked} tracked "
-        f"({fps:.1f} frames/s), {stats.dropped} dropped to keep up ({share:.1f} %) -> {target}",
+        f"({fps:.1f} frames/s{', ' + how if how else ''}), {stats.dropped} dropped to keep up "
+        f"({share:.1f} %) -> {target}",
         file=sys.stderr,
     )
 

@@ -44,6 +44,7 @@ class Job:
     format: str = "visdrone"
     video: bool = False
     compile: bool = False
+    trust: bool = False  # --trust-checkpoint (a worker process does not inherit the setting)
 
 
 def distributed_rank() -> tuple[int, int, int] | None:
@@ -80,11 +81,13 @@ def open_job_model(job: Job, device: Any | None = None):
     """The job's streaming model (None for detection files), decode set from the recipe."""
     if not job.model:
         return None
+    from stcmot.checkpoints import trusted
     from stcmot.runtime import open_model
 
-    net = open_model(
-        job.model, device=device or job.device, precision=job.precision, compile=job.compile
-    )
+    with trusted(job.trust):
+        net = open_model(
+            job.model, device=device or job.device, precision=job.precision, compile=job.compile
+        )
     if job.decode is not None:
         net.configure_decode(job.decode)
     return net
@@ -114,8 +117,8 @@ def _worker_init(job: Job, threads: int, devices: list[str], counter, frames_don
     )
 
 
-def _worker_track(name: str, folder: str) -> tuple[str, int, int, float]:
-    """Track one sequence into ``folder``; returns (name, frames, tracks, seconds)."""
+def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str]:
+    """Track one sequence into ``folder``; returns (name, frames, tracks, seconds, what ran)."""
     import numpy as np
 
     from stcmot.track import run_tracking
@@ -139,7 +142,9 @@ def _worker_track(name: str, folder: str) -> tuple[str, int, int, float]:
         on_frame=tick,
         quiet=True,
     )
-    return name, res.num_frames, len(np.unique(res.ids)), res.seconds
+    net = _STATE["net"]
+    how = f" ({net.describe()})" if hasattr(net, "describe") else ""
+    return name, res.num_frames, len(np.unique(res.ids)), res.seconds, how
 
 
 def _cuda_devices(job: Job) -> list[str]:
@@ -185,11 +190,11 @@ def track_in_workers(
             futures = [pool.submit(_worker_track, n, str(folder)) for n in order]
             try:
                 for fut in as_completed(futures):
-                    name, frames, tracks, seconds = fut.result()
+                    name, frames, tracks, seconds, how = fut.result()
                     fps = frames / seconds if seconds > 0 else float("inf")
                     _print(
                         bar,
-                        f"{name}: {frames} frames, {tracks} tracks, {fps:.1f} frames/s "
+                        f"{name}: {frames} frames, {tracks} tracks, {fps:.1f} frames/s{how} "
                         f"-> {folder / (name + '.txt')}",
                     )
             except BaseException:

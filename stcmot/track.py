@@ -254,8 +254,10 @@ def run_tracking(
                 _plot_embeddings(src, res, folder / f"{src.name}_embeddings.png")
         fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
         if not quiet:
+            how = f" ({net.describe()})" if hasattr(net, "describe") else ""
             print(
-                f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, {fps:.1f} frames/s -> {target}",
+                f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, "
+                f"{fps:.1f} frames/s{how} -> {target}",
                 file=sys.stderr,
             )
         done.append(res)
@@ -438,6 +440,7 @@ def track(
     precision: str = "auto",
     workers: int = 1,
     compile: bool = False,
+    trust: bool = False,
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
     a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
@@ -473,6 +476,8 @@ def track(
             native bf16, else fp32), ``32``, ``bf16`` or ``16``; an ONNX graph runs in fp32.
         compile: ``torch.compile`` the backbone (PyTorch only; the first frame pays the
             compilation, :class:`stcmot.runtime.TorchModel`).
+        trust: load a checkpoint that needs full unpickling (it runs any code the file
+            carries; :func:`stcmot.checkpoints.trusted`).
         workers: track the sequences over this many processes (:mod:`stcmot.parallel`; the
             files equal one process's). Under ``torchrun`` each rank takes its share instead
             (``out`` is then required).
@@ -484,6 +489,23 @@ def track(
         StcmotError: neither or both of ``source`` and ``detections``, ``source`` without
             ``ckpt``, missing inputs, a ``model.*`` override, bad recipe keys.
     """
+    from stcmot.checkpoints import trusted
+
+    with trusted(trust):
+        return _track(
+            source, detections, ckpt, recipe, overrides, tracker, out, name, format, video,
+            resume, overwrite, progress, onnx, device, precision, workers, compile,
+        )  # fmt: skip
+
+
+def _track(
+    source, detections, ckpt, recipe, overrides, tracker, out, name, format, video, resume,
+    overwrite, progress, onnx, device, precision, workers, compile,
+) -> Path | None:  # fmt: skip
+    from stcmot.checkpoints import is_trusted
+    from stcmot.parallel import check_workers, distributed_rank
+
+    check_workers(workers)
     if bool(source) == bool(detections):
         raise StcmotError(
             "stcmot track: give --source (a video, image folder or data set, with --ckpt) or --detections"
@@ -502,9 +524,6 @@ def track(
             "track the images with --source"
         )
     _refuse_unused_overrides(overrides, bool(model))  # before the model is loaded
-    from stcmot.parallel import check_workers, distributed_rank
-
-    check_workers(workers)
     rank = distributed_rank()
     if rank is not None and out is None:
         raise StcmotError(
@@ -550,8 +569,6 @@ def track(
                 "the recipe it was trained with (--recipe), or export it again",
                 file=model,
             )
-        if workers == 1:
-            print(f"stcmot: tracking with {net.describe()}", file=sys.stderr)
     elif device != "auto" or precision != "auto":
         raise StcmotError(
             "stcmot track: --device and --precision are for a model; --detections need none"
@@ -619,6 +636,7 @@ def track(
                 format=format,
                 video=video,
                 compile=compile,
+                trust=is_trusted(),
             ),
         )
     run_tracking(

@@ -205,6 +205,7 @@ def fit(
     net=None,
     module=None,
     callbacks=(),
+    trust: bool = False,
 ) -> Path:
     """Train a recipe; returns the run folder (``runs/fit/<name>``).
 
@@ -225,7 +226,16 @@ def fit(
         overrides: with ``resume``, ``key=value`` changes to the run's recipe (for example a
             larger ``trainer.max_epochs`` to extend a finished run); saved into its config.yaml.
         callbacks: Lightning callbacks to add to stcmot's (a timer, your own logging, ...).
+        trust: load checkpoint and weights files (``resume``, ``init``, ``model.weights``,
+            backbone weights) that need full unpickling, which runs any code they carry.
     """
+    from stcmot.checkpoints import trusted
+
+    with trusted(trust):
+        return _fit(cfg, resume, name, init, overrides, net, module, callbacks)
+
+
+def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
     import lightning as L
 
     from stcmot.config import TRAINING_PLUGINS, load_recipe
@@ -300,7 +310,14 @@ def fit(
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
     try:
         with out_of_memory_hint(cfg, "fit"):
-            trainer.fit(module, datamodule=dm, ckpt_path=str(ckpt_path) if ckpt_path else None)
+            from stcmot.checkpoints import is_trusted
+
+            trainer.fit(
+                module,
+                datamodule=dm,
+                ckpt_path=str(ckpt_path) if ckpt_path else None,
+                weights_only=not is_trusted(),  # the resumed file: no code from it
+            )
     finally:
         if previous is None:
             os.environ.pop(RUN_DIR_ENV, None)

@@ -41,6 +41,8 @@ VERBS = {
 _DESCRIBED = ("fit", "validate", "test")  # their --help repeats the help line
 # the verbs that build plugins: --import MODULE_OR_FILE (repeatable) imports your code first
 IMPORTING = ("fit", "validate", "test", "track", "export", "list", "print-recipe")
+# verbs that open checkpoint or weights files (--trust-checkpoint)
+READS_CHECKPOINTS = ("fit", "validate", "test", "track", "export")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -77,6 +79,13 @@ def build_parser() -> argparse.ArgumentParser:
                 metavar="MODULE_OR_FILE",
                 help="import a module or a .py file first (its plugins can then be named; "
                 "repeatable; stored in the run's recipe)",
+            )
+        if verb in READS_CHECKPOINTS:
+            p.add_argument(
+                "--trust-checkpoint",
+                action="store_true",
+                help="load checkpoint and weights files that need full unpickling (it runs "
+                "any code they carry: only files you trust)",
             )
         _verb_module(verb).add_cli_arguments(p)
     return parser
@@ -166,6 +175,11 @@ def _main(argv: Sequence[str] | None) -> int:
             from stcmot.imports import import_modules
 
             import_modules(args.imports, what="--import")
+        if getattr(args, "trust_checkpoint", False):
+            from stcmot.checkpoints import trusted
+
+            with trusted():
+                return int(_verb_module(args.verb).run_cli(args) or 0)
         return int(_verb_module(args.verb).run_cli(args) or 0)
     except StcmotError as exc:
         if debug:

@@ -23,7 +23,9 @@ def build_model(recipe: Any, overrides=()):
     return build_network(data["model"], data["data"]["input_size"])
 
 
-def load_model(checkpoint: str | os.PathLike, *, device: Any = "auto", eval: bool = True):
+def load_model(
+    checkpoint: str | os.PathLike, *, device: Any = "auto", eval: bool = True, trust: bool = False
+):
     """Rebuild a trained network from a checkpoint: through the registries from its recipe, or,
     for a network composed in Python, from the description of its slots it stores.
 
@@ -34,8 +36,11 @@ def load_model(checkpoint: str | os.PathLike, *, device: Any = "auto", eval: boo
             a device in a precision, or with an exported ONNX file, use
             :func:`stcmot.runtime.open_model`.
         eval: switch to eval mode (inference).
+        trust: load a file that needs full unpickling, which runs any code it carries (only
+            for files you trust; stcmot's own checkpoints never need it).
 
     Raises:
+        UntrustedFileError: the file needs full unpickling and ``trust`` is False.
         StcmotError: an ONNX file (that is :func:`~stcmot.runtime.open_model`'s), a device this
             machine does not have, an unreadable or mismatched checkpoint.
     """
@@ -51,7 +56,7 @@ def load_model(checkpoint: str | os.PathLike, *, device: Any = "auto", eval: boo
     from stcmot.checkpoints import load_state_dict_report, network_state, read_training_checkpoint
     from stcmot.models.network import build_network
 
-    ckpt = read_training_checkpoint(checkpoint)
+    ckpt = read_training_checkpoint(checkpoint, trust=True if trust else None)
     hp = ckpt["hyper_parameters"]
     recipe = hp.get("recipe") or {}
     imports = [*recipe.get("imports", []), *hp.get("imports", [])]

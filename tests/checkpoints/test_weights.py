@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from stcmot.backbones import BACKBONES
-from stcmot.checkpoints import load_state_dict_report, read_checkpoint
+from stcmot.checkpoints import UntrustedFileError, load_state_dict_report, read_checkpoint, trusted
 from stcmot.errors import StcmotError
 
 
@@ -140,7 +140,11 @@ def test_read_checkpoint_errors_name_the_file(tmp_path):
 def test_read_checkpoint_model_key_and_pickled_objects(tmp_path, caplog):
     path = tmp_path / "with_args.pth"
     torch.save({"model": {"w": torch.ones(2)}, "args": argparse.Namespace(lr=1e-4)}, path)
-    with caplog.at_level(logging.WARNING, logger="stcmot.checkpoints"):
+    # old training scripts store argparse namespaces: unpickling one needs code from the file
+    with pytest.raises(UntrustedFileError, match="argparse.Namespace") as refused:
+        read_checkpoint(path)
+    assert "--trust-checkpoint" in refused.value.one_line()
+    with caplog.at_level(logging.WARNING, logger="stcmot.checkpoints"), trusted():
         state = read_checkpoint(path)
     assert list(state) == ["w"]
-    assert "weights_only=False" in caplog.text
+    assert "full unpickling because it is trusted" in caplog.text
