@@ -50,6 +50,8 @@ __all__ = [
     "network_state",
     "safe_load",
     "trusted",
+    "read_model_file",
+    "write_model_safetensors",
     "UntrustedFileError",
 ]
 
@@ -451,3 +453,88 @@ def _first_sentence(exc: BaseException, limit: int = 160) -> str:
     if len(text) > limit and ". " in text:
         text = text[: text.index(". ") + 1]
     return text
+
+
+# -- safetensors model files (no pickle at all) -------------------------------------------------
+SAFETENSORS_KEY = "stcmot"  # the header's metadata entry: a JSON document
+SAFETENSORS_FORMAT = 1
+
+
+def write_model_safetensors(net: nn.Module, path: str | os.PathLike) -> Path:
+    """Write a trained network as a ``.safetensors`` file that needs no pickle to open: its
+    weights, and in the header what rebuilds it (the recipe, or for a network composed in
+    Python its slots' description; the user modules its plugins came from). Written to a
+    temporary file, then renamed.
+
+    Raises:
+        StcmotError: a composed network that cannot be described; the folder is not writable.
+    """
+    import json
+
+    from safetensors.torch import save
+
+    from stcmot._io import atomic_write_bytes
+    from stcmot._version import __version__
+
+    recipe = getattr(net, "recipe", None)
+    meta = {"format": SAFETENSORS_FORMAT, "stcmot": __version__, "recipe": recipe}
+    if not recipe:
+        from stcmot.models.composition import describe_network
+
+        meta["network"] = describe_network(net)
+    else:
+        meta["decode"] = {k: getattr(net, k) for k in net.DECODE_KEYS}
+    state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    path = Path(path)
+    atomic_write_bytes(path, save(state, metadata={SAFETENSORS_KEY: json.dumps(meta, default=str)}))
+    return path
+
+
+def read_model_file(path: str | os.PathLike, *, trust: bool | None = None) -> tuple[dict, dict]:
+    """What rebuilds a trained network, and its weights, from a training checkpoint or a
+    ``.safetensors`` model file: ``(description, state)`` where ``description`` has
+    ``recipe`` (or ``network`` for a composed one) and ``imports``, and ``state`` the
+    network's state dict (no ``net.`` prefix).
+
+    Raises:
+        UntrustedFileError: a torch file that needs full unpickling, not trusted.
+        StcmotError: unreadable, not a stcmot model file.
+    """
+    path = Path(path)
+    if path.suffix != ".safetensors":
+        ckpt = read_training_checkpoint(path, trust=trust)
+        hp = ckpt["hyper_parameters"]
+        return dict(hp), network_state(ckpt["state_dict"])
+    import json
+
+    from safetensors import safe_open
+
+    if not path.is_file():
+        raise StcmotError("model file not found", file=path)
+    try:
+        with safe_open(str(path), framework="pt", device="cpu") as fh:
+            header = fh.metadata() or {}
+            state = {k: fh.get_tensor(k) for k in fh.keys()}  # noqa: SIM118 (not a dict)
+    except Exception as exc:  # truncated, corrupt, another format
+        raise StcmotError(
+            f"cannot read the safetensors file ({type(exc).__name__}: {_first_sentence(exc)})",
+            file=path,
+        ) from None
+    if SAFETENSORS_KEY not in header:
+        raise StcmotError(
+            "a safetensors file without stcmot's header (plain weights): load it with "
+            "model.weights=... into a recipe's network, or export a model with stcmot export "
+            "--format safetensors",
+            file=path,
+        )
+    try:
+        meta = json.loads(header[SAFETENSORS_KEY])
+    except ValueError:
+        raise StcmotError(
+            "the file's stcmot header is not JSON (a damaged file)", file=path
+        ) from None
+    if not isinstance(meta.get("recipe") or {}, dict):
+        raise StcmotError("the file's stored recipe is not a mapping (a damaged file)", file=path)
+    description = {k: meta[k] for k in ("recipe", "network", "decode") if meta.get(k) is not None}
+    description["imports"] = list((meta.get("recipe") or {}).get("imports") or [])
+    return description, state

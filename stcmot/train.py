@@ -292,11 +292,10 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
             f"the module was built for {list(module.hparams['num_ids'])} identities per class, "
             f"the training split has {dm.num_ids}: build it with num_ids=dm.num_ids"
         )
-    if init:
-        from stcmot.checkpoints import network_state, read_training_checkpoint
+    if init:  # a training checkpoint or a .safetensors model file
+        from stcmot.checkpoints import read_model_file
 
-        state = read_training_checkpoint(init)["state_dict"]
-        module.net.load_state_dict(network_state(state), strict=False)
+        module.net.load_state_dict(read_model_file(init)[1], strict=False)
     if run_dir is None:
         run_dir = start_run(cfg, "fit", name)
     if os.environ.get("LOCAL_RANK", "0") == "0":

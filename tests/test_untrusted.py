@@ -109,3 +109,44 @@ def test_with_the_opt_in_it_loads_as_before(files, capsys, tmp_path):
     net = load_model(files["evil"], trust=True)
     assert marker.exists() and net.recipe["model"]["backbone"] == {"name": "tiny"}
     marker.unlink()
+
+
+def test_safetensors_model_files_round_trip_without_pickle(files, capsys, tmp_path):
+    """``stcmot export --format safetensors``: weights plus the recipe in the header; it loads
+    by name like a checkpoint (no pickle at all), tracks the same boxes, starts a fit, and
+    fills a recipe's network through model.weights."""
+    from safetensors import safe_open
+
+    from stcmot import load_model
+
+    good, val = files["good"], str(files["tmp"] / "data" / "val")
+    out = tmp_path / "model.safetensors"
+    assert main(["export", "--ckpt", str(good), "--out", str(out)]) == 0  # format from suffix
+    assert "opens without pickle" in capsys.readouterr().out
+    with safe_open(str(out), framework="pt") as fh:
+        assert "stcmot" in fh.metadata()
+    a, b = load_model(good), load_model(out)
+    assert a.recipe == b.recipe and a.recipe["model"]["backbone"] == {"name": "tiny"}
+    sa, sb = a.state_dict(), b.state_dict()
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    loose = ["model.decode.score_threshold=0.02", "tracker.track_thresh=0.03"]
+    for name, ckpt in (("ckpt", good), ("st", out)):
+        argv = ["track", "--ckpt", str(ckpt), "--source", val, "--no-progress", "--precision"]
+        assert main([*argv, "32", "--out", str(tmp_path / name), *loose]) == 0
+    rows = (tmp_path / "ckpt" / "synth_0000.txt").read_bytes()
+    assert rows and (tmp_path / "st" / "synth_0000.txt").read_bytes() == rows
+    # a fit starting from it, and a recipe network filled from it
+    fit = ["fit", "--recipe", "synthetic", *files["data"], *TINY, f"run.root={tmp_path}/runs"]
+    assert main([*fit, "--ckpt", str(out)]) == 0
+    assert main([*fit, f"model.weights={out}"]) == 0
+    # refused in one line: a plain safetensors file, a damaged one
+    from safetensors.torch import save_file
+
+    save_file({"w": torch.ones(2)}, str(tmp_path / "plain.safetensors"))
+    (tmp_path / "cut.safetensors").write_bytes(out.read_bytes()[:100])
+    for bad, words in (("plain", "without stcmot's header"), ("cut", "cannot read")):
+        capsys.readouterr()
+        argv = ["track", "--ckpt", str(tmp_path / f"{bad}.safetensors"), "--source", val]
+        assert main([*argv, "--out", str(tmp_path / "x")]) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err

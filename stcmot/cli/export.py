@@ -14,7 +14,13 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``stcmot export`` options."""
     parser.add_argument("--ckpt", required=True, help="trained checkpoint")
     parser.add_argument("--out", required=True, help="output file")
-    parser.add_argument("--format", choices=("onnx",), default="onnx")
+    parser.add_argument(
+        "--format",
+        choices=("onnx", "safetensors"),
+        default=None,
+        help="onnx (the streaming graph, for ONNX Runtime) or safetensors (the weights and "
+        "the recipe, no pickle: the format to share); default: from --out's suffix, else onnx",
+    )
     parser.add_argument("--input-size", help="HxW, e.g. 608x1088")
 
 
@@ -29,6 +35,15 @@ def run_cli(args: argparse.Namespace) -> int:
     from stcmot.models import load_model
 
     check_output_file(args.out, what="--out")  # before the export, not after it
+    fmt = args.format or ("safetensors" if str(args.out).endswith(".safetensors") else "onnx")
+    if fmt == "safetensors":
+        if args.input_size:
+            raise StcmotError("--input-size is for ONNX (a fixed graph); safetensors holds weights")
+        from stcmot.checkpoints import write_model_safetensors
+
+        path = write_model_safetensors(load_model(args.ckpt, device="cpu"), args.out)
+        print(f"wrote {path} (weights and recipe; opens without pickle)")
+        return 0
 
     size = None
     if args.input_size:

@@ -30,7 +30,8 @@ def load_model(
     for a network composed in Python, from the description of its slots it stores.
 
     Args:
-        checkpoint: ``last.ckpt`` or any checkpoint of a run.
+        checkpoint: ``last.ckpt`` or any checkpoint of a run, or a ``.safetensors`` model
+            file (``stcmot export --format safetensors``: no pickle at all).
         device: where to put it: ``auto`` (CUDA when available, else the CPU), ``cpu``,
             ``cuda`` or ``cuda:N`` (:func:`stcmot.runtime.resolve_device`). To track with it on
             a device in a precision, or with an exported ONNX file, use
@@ -53,11 +54,10 @@ def load_model(
             file=checkpoint,
         )
     device = resolve_device(device, field="device")
-    from stcmot.checkpoints import load_state_dict_report, network_state, read_training_checkpoint
+    from stcmot.checkpoints import load_state_dict_report, read_model_file
     from stcmot.models.network import build_network
 
-    ckpt = read_training_checkpoint(checkpoint, trust=True if trust else None)
-    hp = ckpt["hyper_parameters"]
+    hp, state = read_model_file(checkpoint, trust=True if trust else None)
     recipe = hp.get("recipe") or {}
     imports = [*recipe.get("imports", []), *hp.get("imports", [])]
     if imports:  # the code its plugins came from (recorded at fit time)
@@ -70,7 +70,6 @@ def load_model(
         net = build_described(hp["network"])
     else:
         net = build_network(recipe["model"], recipe["data"]["input_size"])
-    state = network_state(ckpt["state_dict"])
     bad = [k for k, v in state.items() if v.is_floating_point() and not bool(v.isfinite().all())]
     if bad:  # a diverged run: its detections would all be empty, silently
         raise StcmotError(
