@@ -11,13 +11,46 @@ from pathlib import Path
 
 
 @contextlib.contextmanager
+def names_path(path: str | os.PathLike) -> Iterator[None]:
+    """An ``OSError`` raised inside the block that names no file (a write into an open file
+    object: a full disk, an I/O error) is raised again naming ``path``, so that the one-line
+    error says which file could not be written."""
+    try:
+        yield
+    except OSError as exc:
+        if exc.filename is not None or isinstance(exc, BrokenPipeError) or exc.errno is None:
+            raise
+        raise type(exc)(exc.errno, exc.strerror or str(exc), str(path)) from exc
+
+
+def os_error_behind(path: str | os.PathLike, exc: BaseException) -> OSError | None:
+    """The ``OSError`` behind an error that lost it (torch's zip writer raises a
+    ``RuntimeError`` while a full disk's ``ENOSPC`` is its context), naming ``path``."""
+    seen = set()
+    cur: BaseException | None = exc
+    while cur is not None and id(cur) not in seen:
+        seen.add(id(cur))
+        if isinstance(cur, OSError) and cur.errno is not None:
+            return OSError(cur.errno, cur.strerror or str(cur), str(path))
+        cur = cur.__cause__ or cur.__context__
+    return None
+
+
+@contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator:
     """Open a temporary file next to ``path``; on success rename it over ``path``.
 
     A crash or exception inside the block leaves ``path`` untouched (old content or absent)
-    and removes the temporary file.
+    and removes the temporary file; an ``OSError`` that names no file names ``path``.
     """
     path = Path(path)
+    with names_path(path):
+        with _atomic_write(path, mode, **kwargs) as fh:
+            yield fh
+
+
+@contextlib.contextmanager
+def _atomic_write(path: Path, mode: str, **kwargs) -> Iterator:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:

@@ -42,8 +42,16 @@ class AtomicCheckpointIO(TorchCheckpointIO):
     def save_checkpoint(self, checkpoint, path, storage_options=None) -> None:
         if storage_options is not None:
             raise TypeError("AtomicCheckpointIO.save_checkpoint takes no storage_options")
-        with atomic_write(path, "wb") as fh:
-            torch.save(checkpoint, fh)
+        from stcmot._io import os_error_behind
+
+        try:
+            with atomic_write(path, "wb") as fh:
+                torch.save(checkpoint, fh)
+        except RuntimeError as exc:  # torch's zip writer: "file write failed", no errno
+            behind = os_error_behind(path, exc)
+            if behind is None:
+                raise
+            raise behind from exc  # the previous checkpoint at ``path`` is intact
 
 
 class SaveLast(Checkpoint):  # a Checkpoint: Lightning runs it after the other callbacks

@@ -92,8 +92,10 @@ def export_onnx(
     tmp = path.with_name(f".{path.name}.tmp")
     graph = StreamingGraph(net).eval()
     inputs = example_inputs(net, input_size)
+    from stcmot._io import names_path
+
     try:
-        with torch.no_grad(), warnings.catch_warnings():
+        with names_path(path), torch.no_grad(), warnings.catch_warnings():
             # the graph is traced at one input size on purpose: the shape checks the tracer
             # turns into constants, the constant folding it skips and the instance norm (which
             # has no running statistics: train and eval are the same) are expected here
@@ -113,7 +115,8 @@ def export_onnx(
                 opset_version=opset,
                 dynamo=False,
             )
-        _write_metadata(tmp, tracking_metadata(net, inputs[0].shape[2:]))
+        with names_path(path):
+            _write_metadata(tmp, tracking_metadata(net, inputs[0].shape[2:]))
         os.replace(tmp, path)
     finally:
         if tmp.exists():

@@ -59,6 +59,27 @@ def draw_frame(
     return out
 
 
+def _check_video(tmp: Path, target: Path, written: int) -> None:
+    """OpenCV's writer reports no write error (a full disk leaves a file without its index):
+    the finished file must open and hold the frames written, else the write failed."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's "moov atom not found"
+    import cv2
+
+    cap = cv2.VideoCapture(str(tmp))
+    count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
+    cap.release()
+    if count != written:
+        import errno
+        import shutil
+
+        free = shutil.disk_usage(tmp.parent).free
+        if free < 1 << 20:  # the writer keeps no errno: a (nearly) full disk is the usual cause
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(target))
+        raise OSError(
+            errno.EIO, f"video not written completely ({count} of {written} frames)", str(target)
+        )
+
+
 def render_sequence(
     images: Iterable[np.ndarray],
     num_frames: int,
@@ -99,7 +120,9 @@ def render_sequence(
                     tmp = video_path.with_name(f".{video_path.stem}.tmp{video_path.suffix}")
                     h, w = img.shape[:2]
                     writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+                    written = 0
                 writer.write(img)
+                written += 1
             if strip_path is not None and f in samples:
                 cv2.putText(
                     img,
@@ -115,6 +138,7 @@ def render_sequence(
         if writer is not None:
             writer.release()
             writer = None
+            _check_video(tmp, video_path, written)
             os.replace(tmp, video_path)
     finally:
         if writer is not None:

@@ -14,6 +14,7 @@ Layout written under ``out``::
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import re
@@ -209,7 +210,7 @@ def synthesize(
     """
     import cv2
 
-    from stcmot._io import atomic_write
+    from stcmot._io import atomic_write, names_path
     from stcmot.data.writers import write_visdrone
 
     config = config or SynthConfig()
@@ -241,7 +242,8 @@ def synthesize(
                 ok, buf = cv2.imencode(".jpg", seq.render(f), params)
                 if not ok:
                     raise RuntimeError(f"JPEG encoding failed for {seq.name} frame {f}")
-                (tmp / f"{f:07d}.jpg").write_bytes(buf.tobytes())
+                with names_path(final / f"{f:07d}.jpg"):  # where it was going, not the temp
+                    (tmp / f"{f:07d}.jpg").write_bytes(buf.tobytes())
             (ann_root / f"{seq.name}.txt").unlink(missing_ok=True)
             if final.exists():
                 old = Path(tempfile.mkdtemp(prefix=f"{seq.name}.old.", dir=tmp_root))
@@ -250,6 +252,8 @@ def synthesize(
             os.replace(tmp, final)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
+            with contextlib.suppress(OSError):
+                tmp_root.rmdir()  # when empty: nothing of this run is left behind
             raise
         write_visdrone(ann_root / f"{seq.name}.txt", seq.annotations)
         paths.append(final)

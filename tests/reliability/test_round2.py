@@ -352,35 +352,6 @@ def test_an_error_message_shortens_a_huge_token(tmp_path, capsys):
 # -- operating-system faults on real file systems (root only: a small tmpfs) ---------------------
 
 
-@pytest.fixture
-def small_fs(tmp_path):
-    """A mount factory: ``mount(size="16k", ro=False) -> Path`` (tmpfs); skips where mounting
-    is not allowed (not root, no mount namespace)."""
-    import shutil
-
-    mounted = []
-
-    def mount(size: str = "16k", ro: bool = False) -> Path:
-        where = tmp_path / f"fs{len(mounted)}"
-        where.mkdir()
-        opts = f"size={size}" + (",ro" if ro else "")
-        if shutil.which("mount") is None:
-            pytest.skip("no mount command")
-        proc = subprocess.run(
-            ["mount", "-t", "tmpfs", "-o", opts, "tmpfs", str(where)],
-            capture_output=True,
-            text=True,
-        )
-        if proc.returncode != 0:
-            pytest.skip(f"cannot mount a tmpfs here: {proc.stderr.strip()}")
-        mounted.append(where)
-        return where
-
-    yield mount
-    for where in mounted:
-        subprocess.run(["umount", str(where)], capture_output=True)
-
-
 def test_a_read_only_file_system_is_refused_before_the_work(tmp_path, capsys, small_fs):
     ro = small_fs(ro=True)
     code, _, err = cli(
