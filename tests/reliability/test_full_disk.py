@@ -11,7 +11,7 @@ import torch
 
 from stcmot.synth import SynthConfig, synthesize
 
-from ._helpers import cli, user_error
+from ._helpers import cli, cli_subprocess, user_error
 
 TINY_FIT = [
     "data.synth={sequences: 2, frames: 6, size: [320, 192], seed: 2}",
@@ -94,7 +94,8 @@ def test_a_checkpoint_save_on_a_full_disk_keeps_the_last_one_and_resumes(
     last = run / "checkpoints" / "last.ckpt"
     before = last.read_bytes()
     pad = _fill(disk, 512 << 10)  # room for logs, not for another checkpoint
-    code, _, err = cli(capsys, "fit", "--resume", run, "trainer.max_epochs=2")
+    # in a fresh interpreter: stderr as the user sees it
+    code, _, err = cli_subprocess("fit", "--resume", run, "trainer.max_epochs=2", cwd=tmp_path)
     # a fit's log lines come first; then the one error line, and no traceback
     errors = [x for x in err if x.startswith("stcmot: error:")]
     assert code == 2 and errors == [err[-1]] and "Traceback" not in "\n".join(err)
