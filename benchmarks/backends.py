@@ -170,8 +170,8 @@ def track_with_each(ckpt: str, data: str, device: str, tmp: Path) -> list[dict]:
         rows.append(
             {
                 "backend": name,
-                "MOTA": res.mota * 100,
-                "IDF1": res.idf1 * 100,
+                "MOTA": res.mota,
+                "IDF1": res.idf1,
                 "identical_files": f"{same}/{len(reference)}",
                 "seconds": seconds,
             }
@@ -233,7 +233,9 @@ def workers_check(ckpt: str | None, workers: int, tmp: Path) -> list[dict]:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--configs", default="synthetic,dla34", help="synthetic, dla34")
+    parser.add_argument(
+        "--configs", default="synthetic,dla34", help="synthetic, dla34 (none: no speed table)"
+    )
     parser.add_argument("--device", default="cpu", help="cpu, cuda, cuda:N")
     parser.add_argument("--rounds", type=int, default=3)
     parser.add_argument("--frames", type=int, default=None, help="frames per round (8; dla34 3)")
@@ -249,7 +251,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     import torch
 
-    configs = [c.strip() for c in args.configs.split(",") if c.strip()]
+    configs = [c.strip() for c in args.configs.split(",") if c.strip() not in ("", "none")]
     unknown = [c for c in configs if c not in CONFIGS]
     if unknown or bool(args.ckpt) != bool(args.data):
         parser.error(f"unknown config {unknown}" if unknown else "--ckpt and --data go together")

@@ -170,9 +170,10 @@ def verify_onnx(
     with torch.no_grad():
         expected = StreamingGraph(net).eval()(image, hm, emb)
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    got = session.run(
-        list(OUTPUT_NAMES), {"image": image.numpy(), "prev_hm": hm.numpy(), "prev_id": emb.numpy()}
-    )
+    feeds = {"image": image.numpy(), "prev_hm": hm.numpy(), "prev_id": emb.numpy()}
+    # a network without temporal heads has no state inputs (the exporter drops unused ones)
+    declared = {i.name for i in session.get_inputs()}
+    got = session.run(list(OUTPUT_NAMES), {k: v for k, v in feeds.items() if k in declared})
     return max(
         float((torch.from_numpy(g) - e).abs().max()) for g, e in zip(got, expected, strict=True)
     )

@@ -81,10 +81,10 @@ def test_precisions_resolve_like_the_trainers_auto():
 
 
 def test_torch_model_runs_in_bf16_close_to_fp32():
-    """bf16 autocast on the CPU: the heads compute in bf16 (the scores are bf16 values), the
-    weights stay fp32, and the scores stay within bf16's accumulated rounding of fp32's (an
-    untrained net: 0.13 +- 0.006 here; the tracking difference of a trained model is measured
-    in benchmarks/backends.py)."""
+    """bf16 autocast on the CPU: the heads compute in bf16 (the scores differ from fp32's), the
+    weights stay fp32, the decode runs in fp32 (boxes and embeddings are fp32), and the scores
+    stay within bf16's accumulated rounding of fp32's (an untrained net: 0.13 +- 0.006 here;
+    the tracking difference of a trained model is measured in benchmarks/backends.py)."""
     net32 = TorchModel(_net(), device="cpu", precision="32")
     net16 = TorchModel(_net(), device="cpu", precision="bf16")
     for m in (net32, net16):
@@ -95,8 +95,7 @@ def test_torch_model_runs_in_bf16_close_to_fp32():
         a, b = net32.step(frame), net16.step(frame)
         assert len(a) == len(b) == 20 and np.isfinite(b.boxes).all()
         assert b.boxes.dtype == np.float32 and b.embeddings.dtype == np.float32
-        rounded = torch.from_numpy(b.scores).bfloat16().float().numpy()
-        assert (rounded == b.scores).all() and not (rounded == a.scores).all()
+        assert not np.array_equal(np.sort(a.scores), np.sort(b.scores))  # bf16 did run
         np.testing.assert_allclose(np.sort(b.scores)[-5:], np.sort(a.scores)[-5:], atol=1.5e-2)
 
 
@@ -131,7 +130,10 @@ def test_onnx_steps_equal_the_pytorch_steps(exported, arm):
     (fp32 rounding only): the first frame is its own previous frame in both, and the state
     (TEBM's and TDRM's frame t-1) is carried between calls. The graph without temporal heads
     has no state inputs (the exporter drops unused inputs) and needs none."""
+    from stcmot.export import verify_onnx
+
     net, path, _ = exported[arm]
+    assert verify_onnx(net, path) < 1e-3  # what stcmot export checks, with or without state
     onnx = OnnxModel(path, device="cpu")
     torch_model = TorchModel(net, device="cpu", precision="32")
     for m in (onnx, torch_model):

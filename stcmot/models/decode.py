@@ -70,7 +70,14 @@ def decode(
     Returns:
         The K detections, scores descending per image (with ``box_nms_iou``, the kept ones
         first, then the suppressed ones with score 0).
+
+    The maps are decoded in fp32 whatever their dtype: in bf16 (8 bits of mantissa) a map
+    position above 128 plus its sub-pixel offset would round to half a cell (2 input pixels),
+    and scores to 3 significant digits.
     """
+    hm, wh = hm.float(), wh.float()
+    reg = None if reg is None else reg.float()
+    emb = None if emb is None else emb.float()
     b, c, h, w = hm.shape
     k = min(top_k, c * h * w)
     heat = peak_nms(hm.sigmoid())

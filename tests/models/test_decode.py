@@ -119,3 +119,20 @@ def test_box_nms_iou_reaches_the_streaming_step_from_the_recipe():
     assert net.box_nms_iou is None
     with pytest.raises(StcmotError, match="box_nms_iou"):
         net.configure_decode({"box_nms_iou": 1.5})
+
+
+def test_16_bit_maps_are_decoded_in_fp32():
+    """Maps from a bf16 autocast forward decode as their fp32 values do: in bf16 a position
+    past 128 plus its offset (200.37) would round to 200.5, two input pixels off."""
+    from stcmot.models.decode import decode
+
+    hm = torch.full((1, 1, 8, 256), -9.0)
+    hm[0, 0, 3, 200] = 2.0
+    wh = torch.full((1, 2, 8, 256), 10.0)
+    reg = torch.full((1, 2, 8, 256), 0.37)
+    ref = decode(hm, wh, reg, top_k=1)
+    low = decode(hm.bfloat16(), wh.bfloat16(), reg.bfloat16(), top_k=1)
+    assert low.boxes.dtype == torch.float32
+    # the maps' own bf16 rounding of 0.37 (0.3691...) is all that differs: 0.004 px, not 2
+    torch.testing.assert_close(low.boxes, ref.boxes, atol=0.01, rtol=0)
+    assert abs(float(low.boxes[0, 0, 0]) - (200.37 - 5) * 4) < 0.01
