@@ -30,9 +30,10 @@ identical to fp32's byte for byte.
 
 **Workers.** With ``--workers``, a synthetic set (4 sequences x 24 frames, 512x320) is
 tracked by the synthetic recipe's network (``--ckpt`` when given, else its untrained export
-through ONNX Runtime) once in one process on every CPU and once over ``--workers`` processes
-of ``cpus / workers`` threads each (``stcmot track --workers``); the table gives the wall
-time of each and whether the files are the same.
+through ONNX Runtime) in one process on every CPU, over ``--workers`` processes of
+``cpus / workers`` threads each (``stcmot track --workers``), and in one process on that
+thread count; the table gives the wall time of each (worker start-up and model loading
+included) and whether the workers' files equal the one process's at the same threads.
 
 Writes ``--json`` (default ``benchmarks/results/backends/<date>.json``) after each part.
 """
@@ -203,32 +204,42 @@ def workers_check(ckpt: str | None, workers: int, tmp: Path) -> list[dict]:
         net.recipe = OmegaConf.to_container(recipe, resolve=True)
         model = {"onnx": export_onnx(net, tmp / "workers.onnx")}
     cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    rows, reference = [], None
-    for n in (1, workers):
-        out = tmp / f"workers-{n}"
-        threads = torch.get_num_threads()
+    each = max(1, cpus // workers)
+    runs = {}
+    # (processes, threads each): one process on every CPU, the workers, and one process on
+    # the workers' thread count (the files the workers must equal: more threads can round
+    # some convolutions differently)
+    for n, threads in ((1, cpus), (workers, each), (1, each)):
+        out = tmp / f"workers-{n}x{threads}"
+        before = torch.get_num_threads()
+        old_env = os.environ.get("OMP_NUM_THREADS")
+        os.environ["OMP_NUM_THREADS"] = str(threads)  # what the spawned workers read
         if n == 1:
-            torch.set_num_threads(cpus)
+            torch.set_num_threads(threads)
         start = time.perf_counter()
         try:
             track(data, out=out, progress=False, workers=n, device="cpu", **model)
         finally:
-            torch.set_num_threads(threads)
+            torch.set_num_threads(before)
+            if old_env is None:
+                os.environ.pop("OMP_NUM_THREADS", None)
+            else:
+                os.environ["OMP_NUM_THREADS"] = old_env
         seconds = time.perf_counter() - start
         files = {p.name: p.read_bytes() for p in sorted(out.glob("*.txt"))}
-        reference = reference or files
-        rows.append(
-            {
-                "processes": n,
-                "threads_each": cpus if n == 1 else max(1, cpus // n),
-                "seconds": seconds,
-                "frames_per_s": 96 / seconds,
-                "same_files": files == reference,
-            }
-        )
-    for r in rows:
-        r["speedup"] = rows[0]["seconds"] / r["seconds"]
-    return rows
+        runs[(n, threads)] = (seconds, files)
+    base = runs[(1, cpus)][0]
+    return [
+        {
+            "processes": n,
+            "threads_each": threads,
+            "seconds": seconds,
+            "frames_per_s": 96 / seconds,
+            "speedup": base / seconds,
+            "same_files": files == runs[(1, threads)][1] if (1, threads) in runs else None,
+        }
+        for (n, threads), (seconds, files) in runs.items()
+    ]
 
 
 def main(argv=None) -> int:
@@ -253,8 +264,8 @@ def main(argv=None) -> int:
 
     configs = [c.strip() for c in args.configs.split(",") if c.strip() not in ("", "none")]
     unknown = [c for c in configs if c not in CONFIGS]
-    if unknown or bool(args.ckpt) != bool(args.data):
-        parser.error(f"unknown config {unknown}" if unknown else "--ckpt and --data go together")
+    if unknown or (args.data and not args.ckpt):
+        parser.error(f"unknown config {unknown}" if unknown else "--data needs --ckpt")
     out = (
         args.json
         or Path(__file__).parent / "results" / "backends" / f"{time.strftime('%Y-%m-%d')}.json"
@@ -290,7 +301,7 @@ def main(argv=None) -> int:
                 title="Streaming step per backend (median of rounds)",
             )
         )
-        if args.ckpt:
+        if args.ckpt and args.data:
             doc["tracks"] = track_with_each(args.ckpt, args.data, args.device, Path(tmp))
             doc["tracks_of"] = {"ckpt": args.ckpt, "data": args.data}
             write_json(out, doc)
@@ -323,7 +334,7 @@ def main(argv=None) -> int:
                         "seconds",
                         "frames/s",
                         "x one process",
-                        "same files",
+                        "files = 1 process at these threads",
                     ],
                     [
                         [

@@ -549,8 +549,8 @@ def test_backends_tiny(tmp_path):
     ]
     assert [r[2] for r in rows(out, title)] == ["torch fp32", "torch bf16", "onnxruntime"]
     title = "One process against worker processes"
-    assert [r[0] for r in rows(out, title)] == ["1", "2"]
-    assert [r[-1] for r in rows(out, title)] == ["True", "True"]
+    assert [r[:2] for r in rows(out, title)] == [["1", "2"], ["2", "1"], ["1", "1"]]
+    assert [r[-1] for r in rows(out, title)] == ["True", "True", "True"]
     assert (tmp_path / "b.json").is_file()
 
 
