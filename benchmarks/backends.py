@@ -28,7 +28,8 @@ checkpoint's recipe, tracker and decode), every result scored with the checkpoin
 the table gives MOTA / IDF1, their differences to fp32, and how many result files are
 identical to fp32's byte for byte.
 
-**Workers.** With ``--workers``, a synthetic set (4 sequences x 24 frames, 512x320) is
+**Workers.** With ``--workers``, a synthetic set (4 sequences x ``--workers-frames``
+frames, default 96, 512x320) is
 tracked by the synthetic recipe's network (``--ckpt`` when given, else its untrained export
 through ONNX Runtime) in one process on every CPU, over ``--workers`` processes of
 ``cpus / workers`` threads each (``stcmot track --workers``), and in one process on that
@@ -183,7 +184,7 @@ def track_with_each(ckpt: str, data: str, device: str, tmp: Path) -> list[dict]:
     return rows
 
 
-def workers_check(ckpt: str | None, workers: int, tmp: Path) -> list[dict]:
+def workers_check(ckpt: str | None, workers: int, tmp: Path, frames: int = 96) -> list[dict]:
     """Wall time of one process on every CPU against ``workers`` processes (whole runs)."""
     import torch
     from omegaconf import OmegaConf
@@ -194,7 +195,7 @@ def workers_check(ckpt: str | None, workers: int, tmp: Path) -> list[dict]:
     from stcmot.track import track
 
     data = tmp / "workers-data"
-    synthesize(data, SynthConfig(sequences=4, frames=24, size=(512, 320), seed=9))
+    synthesize(data, SynthConfig(sequences=4, frames=frames, size=(512, 320), seed=9))
     if ckpt:
         model = {"ckpt": ckpt, "precision": "32"}
     else:
@@ -234,7 +235,7 @@ def workers_check(ckpt: str | None, workers: int, tmp: Path) -> list[dict]:
             "processes": n,
             "threads_each": threads,
             "seconds": seconds,
-            "frames_per_s": 96 / seconds,
+            "frames_per_s": 4 * frames / seconds,
             "speedup": base / seconds,
             "same_files": files == runs[(1, threads)][1] if (1, threads) in runs else None,
         }
@@ -258,6 +259,7 @@ def main(argv=None) -> int:
     parser.add_argument(
         "--workers", type=int, default=0, help="also time N worker processes against one"
     )
+    parser.add_argument("--workers-frames", type=int, default=96, help="frames per sequence")
     parser.add_argument("--json", type=Path, help="output (benchmarks/results/backends/...)")
     args = parser.parse_args(argv)
     import torch
@@ -324,7 +326,7 @@ def main(argv=None) -> int:
                 )
             )
         if args.workers > 1:
-            doc["workers"] = workers_check(args.ckpt, args.workers, Path(tmp))
+            doc["workers"] = workers_check(args.ckpt, args.workers, Path(tmp), args.workers_frames)
             write_json(out, doc)
             print(
                 table(

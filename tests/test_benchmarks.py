@@ -534,6 +534,8 @@ def test_backends_tiny(tmp_path):
         "1",
         "--workers",
         "2",
+        "--workers-frames",
+        "6",
         "--json",
         str(tmp_path / "b.json"),
     )
