@@ -210,7 +210,7 @@ def test_failed_run_leaves_no_sequence(tmp_path, monkeypatch):
         synthesize(tmp_path, SMALL)
     assert not (tmp_path / "sequences" / "synth_0000").exists()
     assert not list((tmp_path / "annotations").iterdir())
-    assert not list((tmp_path / ".synth-tmp").iterdir())
+    assert not (tmp_path / ".synth-tmp").exists()  # the empty temporary folder is removed too
 
 
 def _args(*argv: str) -> argparse.Namespace:
