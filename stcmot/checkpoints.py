@@ -51,7 +51,6 @@ __all__ = [
     "safe_load",
     "trusted",
     "read_model_file",
-    "write_model_safetensors",
     "UntrustedFileError",
 ]
 
@@ -458,36 +457,6 @@ def _first_sentence(exc: BaseException, limit: int = 160) -> str:
 # -- safetensors model files (no pickle at all) -------------------------------------------------
 SAFETENSORS_KEY = "stcmot"  # the header's metadata entry: a JSON document
 SAFETENSORS_FORMAT = 1
-
-
-def write_model_safetensors(net: nn.Module, path: str | os.PathLike) -> Path:
-    """Write a trained network as a ``.safetensors`` file that needs no pickle to open: its
-    weights, and in the header what rebuilds it (the recipe, or for a network composed in
-    Python its slots' description; the user modules its plugins came from). Written to a
-    temporary file, then renamed.
-
-    Raises:
-        StcmotError: a composed network that cannot be described; the folder is not writable.
-    """
-    import json
-
-    from safetensors.torch import save
-
-    from stcmot._io import atomic_write_bytes
-    from stcmot._version import __version__
-
-    recipe = getattr(net, "recipe", None)
-    meta = {"format": SAFETENSORS_FORMAT, "stcmot": __version__, "recipe": recipe}
-    if not recipe:
-        from stcmot.models.composition import describe_network
-
-        meta["network"] = describe_network(net)
-    else:
-        meta["decode"] = {k: getattr(net, k) for k in net.DECODE_KEYS}
-    state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
-    path = Path(path)
-    atomic_write_bytes(path, save(state, metadata={SAFETENSORS_KEY: json.dumps(meta, default=str)}))
-    return path
 
 
 def read_model_file(path: str | os.PathLike, *, trust: bool | None = None) -> tuple[dict, dict]:

@@ -26,6 +26,9 @@ from torch import nn
 from stcmot.errors import StcmotError
 
 INPUT_NAMES = ("image", "prev_hm", "prev_id")
+# the key of the JSON document written into the ONNX file's metadata, and its layout version
+ONNX_METADATA_KEY = "stcmot"
+ONNX_METADATA_FORMAT = 1
 OUTPUT_NAMES = ("hm", "wh", "reg", "id", "next_hm", "next_id")
 
 
@@ -127,7 +130,6 @@ def export_onnx(
 def tracking_metadata(net: nn.Module, input_size) -> dict:
     """What tracking needs beside the graph: the recipe, the input size, the decode options."""
     from stcmot._version import __version__
-    from stcmot.runtime import ONNX_METADATA_FORMAT
 
     return {
         "format": ONNX_METADATA_FORMAT,
@@ -143,8 +145,6 @@ def _write_metadata(path: Path, meta: dict) -> None:
     import json
 
     import onnx
-
-    from stcmot.runtime import ONNX_METADATA_KEY
 
     model = onnx.load(str(path))
     del model.metadata_props[:]
@@ -177,3 +177,34 @@ def verify_onnx(
     return max(
         float((torch.from_numpy(g) - e).abs().max()) for g, e in zip(got, expected, strict=True)
     )
+
+
+def write_model_safetensors(net: nn.Module, path: str | os.PathLike) -> Path:
+    """Write a trained network as a ``.safetensors`` file that needs no pickle to open: its
+    weights, and in the header what rebuilds it (the recipe, or for a network composed in
+    Python its slots' description; the user modules its plugins came from). Written to a
+    temporary file, then renamed.
+
+    Raises:
+        StcmotError: a composed network that cannot be described; the folder is not writable.
+    """
+    import json
+
+    from safetensors.torch import save
+
+    from stcmot._io import atomic_write_bytes
+    from stcmot._version import __version__
+    from stcmot.checkpoints import SAFETENSORS_FORMAT, SAFETENSORS_KEY
+
+    recipe = getattr(net, "recipe", None)
+    meta = {"format": SAFETENSORS_FORMAT, "stcmot": __version__, "recipe": recipe}
+    if not recipe:
+        from stcmot.models.composition import describe_network
+
+        meta["network"] = describe_network(net)
+    else:
+        meta["decode"] = {k: getattr(net, k) for k in net.DECODE_KEYS}
+    state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    path = Path(path)
+    atomic_write_bytes(path, save(state, metadata={SAFETENSORS_KEY: json.dumps(meta, default=str)}))
+    return path

@@ -121,7 +121,7 @@ def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str]:
     """Track one sequence into ``folder``; returns (name, frames, tracks, seconds, what ran)."""
     import numpy as np
 
-    from stcmot.track import run_tracking
+    from stcmot.loop import run_tracking
 
     job: Job = _STATE["job"]
     done = _STATE["frames_done"]

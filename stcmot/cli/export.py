@@ -39,7 +39,7 @@ def run_cli(args: argparse.Namespace) -> int:
     if fmt == "safetensors":
         if args.input_size:
             raise StcmotError("--input-size is for ONNX (a fixed graph); safetensors holds weights")
-        from stcmot.checkpoints import write_model_safetensors
+        from stcmot.export import write_model_safetensors
 
         path = write_model_safetensors(load_model(args.ckpt, device="cpu"), args.out)
         print(f"wrote {path} (weights and recipe; opens without pickle)")

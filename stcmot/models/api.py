@@ -45,7 +45,7 @@ def load_model(
         StcmotError: an ONNX file (that is :func:`~stcmot.runtime.open_model`'s), a device this
             machine does not have, an unreadable or mismatched checkpoint.
     """
-    from stcmot.runtime import is_onnx_path, resolve_device
+    from stcmot.devices import is_onnx_path, resolve_device
 
     if is_onnx_path(checkpoint):
         raise StcmotError(

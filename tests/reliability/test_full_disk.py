@@ -49,7 +49,7 @@ def test_every_write_path_names_the_file(tmp_path, capsys, small_fs, tiny_ckpt):
     _fill(full, 8 << 10)
     torch.manual_seed(0)
     from stcmot import build_model
-    from stcmot.checkpoints import write_model_safetensors
+    from stcmot.export import write_model_safetensors
 
     net = build_model("synthetic", ["model.backbone={name: tiny}", "model.head_conv=16"])
     code, _, err = _with(capsys, lambda: write_model_safetensors(net, full / "m.safetensors"))

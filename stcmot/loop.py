@@ -1,0 +1,259 @@
+"""The tracking loop: every frame of a sequence through the model and the tracker, and the
+result files of many sequences (what :func:`stcmot.track.track`, its worker processes and
+validation tracking run; :mod:`stcmot.track` re-exports these names)."""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from stcmot.data.sources import Source
+from stcmot.detections import Detections
+from stcmot.errors import DataError, StcmotError
+
+__all__ = [
+    "SequenceResult",
+    "track_source",
+    "run_tracking",
+    "build_tracker",
+    "categories_of",
+]
+
+
+# -- the tracking loop -------------------------------------------------------------------------
+@dataclass
+class SequenceResult:
+    """The tracks of one sequence, one row per box."""
+
+    name: str
+    frames: np.ndarray  # (N,)
+    ids: np.ndarray
+    boxes_xywh: np.ndarray  # (N, 4)
+    scores: np.ndarray
+    classes: np.ndarray  # category ids written to the file
+    num_frames: int
+    seconds: float
+    embeddings: np.ndarray | None = None  # (N, D) when the model gave them
+
+    def as_results(self, format: str = "visdrone"):
+        """The rows as the ``<seq>.txt`` file of ``format`` holds them (boxes rounded as
+        written), an :class:`stcmot.eval.Results` for :func:`stcmot.eval.evaluate`."""
+        from stcmot.eval.results import as_written
+
+        return as_written(
+            self.frames, self.ids, self.boxes_xywh, self.scores, self.classes, format=format
+        )
+
+
+def track_source(
+    src: Source,
+    tracker,
+    net=None,
+    *,
+    categories: np.ndarray | None = None,
+    progress: bool = True,
+    keep_embeddings: bool = False,
+    on_frame=None,
+) -> SequenceResult:
+    """Step every frame 1..N of one sequence through the model (optional) and the tracker
+    (``on_frame()`` is called after each frame: a progress display elsewhere)."""
+    tracker.reset()
+    if net is not None:
+        net.reset()
+    rows: list[np.ndarray] = []
+    embs: list[np.ndarray] = []
+    frame_iter = src.frames() if _is_generator(src.frames) else None  # videos are read in order
+    bar = _progress(src, progress)
+    start = time.perf_counter()
+    f = 0
+    # every frame 1..num_frames; a video until its decoder stops (its count is an estimate)
+    while frame_iter is not None or f < src.num_frames:
+        image = None
+        if net is not None or src.frames is not None:
+            image = next(frame_iter, None) if frame_iter is not None else src.frames(f + 1)
+            if image is None:
+                break  # the video ended
+        f += 1
+        if net is not None:
+            dets = net.step(image)
+        else:
+            dets = Detections.from_array(src.detections.get(f, np.zeros((0, 6))))
+        tracks = tracker.update(dets, image)
+        if len(tracks):
+            a = tracks.as_array()  # (M, 8) x1,y1,x2,y2,id,score,class,det_index
+            rows.append(np.column_stack([np.full(len(a), f), a]))
+            if keep_embeddings and dets.embeddings is not None:
+                idx = a[:, 7].astype(np.int64)
+                e = np.zeros((len(a), dets.embeddings.shape[1]), np.float32)
+                e[idx >= 0] = dets.embeddings[idx[idx >= 0]]
+                embs.append(e)
+        if bar is not None:
+            bar.update(1)
+        if on_frame is not None:
+            on_frame()
+    seconds = time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    if f == 0 and frame_iter is not None:
+        raise DataError("video has no decodable frames", file=src.path)
+    r = np.concatenate(rows) if rows else np.zeros((0, 9))
+    cls = r[:, 7].astype(np.int64)
+    if categories is not None and len(cls):
+        cls = categories[cls]
+    xywh = (
+        np.column_stack([r[:, 1], r[:, 2], r[:, 3] - r[:, 1], r[:, 4] - r[:, 2]])
+        if len(r)
+        else np.zeros((0, 4))
+    )
+    return SequenceResult(
+        src.name,
+        r[:, 0].astype(np.int64),
+        r[:, 5].astype(np.int64),
+        xywh,
+        r[:, 6],
+        cls,
+        f,
+        seconds,
+        np.concatenate(embs) if embs else None,
+    )
+
+
+def _plot_embeddings(src: Source, res: SequenceResult, path: Path) -> float | None:
+    """The embedding picture of a tracked sequence: coloured by ground-truth identity (each
+    tracked box's matched GT id) with the nearest-neighbour GT-identity accuracy when the
+    source has ground truth, else by track id. Returns the accuracy (None without GT)."""
+    from stcmot.render import embedding_plot, matched_gt_ids, nearest_neighbour_accuracy
+
+    ann = src.annotations
+    if ann is None or len(ann) == 0:
+        embedding_plot(res.embeddings, res.ids, path)
+        return None
+    objects = (ann.track_id > 0) & (ann.category > 0)
+    gt_ids = matched_gt_ids(
+        res.frames, res.boxes_xywh, ann.frame[objects], ann.track_id[objects], ann.boxes[objects]
+    )
+    acc, n = nearest_neighbour_accuracy(res.embeddings, gt_ids)
+    k = len(np.unique(gt_ids[gt_ids >= 0]))
+    note = f"nearest-neighbour GT-identity accuracy {100 * acc:.1f} % ({n} boxes, {k} identities)"
+    embedding_plot(res.embeddings, gt_ids, path, label="ground-truth id", note=note)
+    print(f"{src.name}: embeddings: {note} -> {path}", file=sys.stderr)
+    return acc
+
+
+def _is_generator(fn) -> bool:
+    import inspect
+
+    return inspect.isgeneratorfunction(fn)
+
+
+def _progress(src: Source, enabled: bool):
+    if not enabled:
+        return None
+    try:
+        from tqdm import tqdm
+    except ImportError:  # pragma: no cover
+        return None
+    return tqdm(total=src.num_frames, desc=src.name, unit="frame", leave=False, file=sys.stderr)
+
+
+def build_tracker(spec: Any):
+    from stcmot.trackers import TRACKERS
+
+    return TRACKERS.build(spec)
+
+
+def categories_of(recipe: dict) -> np.ndarray:
+    """Class index -> the data set category written to result files (first of each group)."""
+    groups = recipe["data"]["classes"]
+    return np.array([g[0] if isinstance(g, list) else g for g in groups], dtype=np.int64)
+
+
+def run_tracking(
+    sources: list[Source],
+    tracker_spec: Any,
+    out_dir,
+    *,
+    net=None,
+    categories: np.ndarray | None = None,
+    fmt: str = "visdrone",
+    resume: bool = False,
+    progress: bool = True,
+    video: bool = False,
+    on_frame=None,
+    quiet: bool = False,
+) -> list[SequenceResult]:
+    """Track every source and write ``<out_dir>/<seq>.txt`` for each (atomically).
+
+    ``out_dir`` may be a callable that makes the folder: it is called once the first sequence
+    has been tracked, so a run that fails at once leaves nothing behind. With ``video``, each
+    sequence also gets ``<seq>.mp4`` (boxes, ids, trails), ``<seq>_strip.png`` (sample frames)
+    and, with a model, ``<seq>_embeddings.png`` (the identities' embeddings projected to 2-D).
+    ``on_frame``: called after each frame; ``quiet``: no line per sequence (a worker's parent
+    prints them).
+    """
+    if video and any(src.frames is None for src in sources):
+        raise StcmotError(
+            "--video needs the images: track with --source (detection files have none)"
+        )
+    from stcmot.eval.results import write_results
+
+    tracker = build_tracker(tracker_spec)
+    done = []
+    folder = None if callable(out_dir) else Path(out_dir)
+    for src in sources:
+        if resume and folder is not None and (folder / f"{src.name}.txt").is_file():
+            print(
+                f"{src.name}: done already, skipped ({folder / f'{src.name}.txt'})", file=sys.stderr
+            )
+            continue
+        res = track_source(
+            src,
+            tracker,
+            net,
+            categories=categories,
+            progress=progress,
+            keep_embeddings=video,
+            on_frame=on_frame,
+        )
+        if folder is None:
+            folder = Path(out_dir())
+        target = folder / f"{src.name}.txt"
+        for stale in folder.glob(f".{src.name}.txt.*.tmp"):  # what a killed run left half-written
+            stale.unlink(missing_ok=True)
+        write_results(
+            target, res.frames, res.ids, res.boxes_xywh, res.scores, res.classes, format=fmt
+        )
+        if video:
+            from stcmot.render import render_sequence
+
+            images = (
+                src.frames()
+                if _is_generator(src.frames)
+                else (src.frames(f) for f in range(1, src.num_frames + 1))
+            )
+            render_sequence(
+                images,
+                res.num_frames,
+                res.frames,
+                res.ids,
+                res.boxes_xywh,
+                folder / f"{src.name}.mp4",
+                folder / f"{src.name}_strip.png",
+            )
+            if res.embeddings is not None and len(res.embeddings):
+                _plot_embeddings(src, res, folder / f"{src.name}_embeddings.png")
+        fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
+        if not quiet:
+            how = f" ({net.describe()})" if hasattr(net, "describe") else ""
+            print(
+                f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, "
+                f"{fps:.1f} frames/s{how} -> {target}",
+                file=sys.stderr,
+            )
+        done.append(res)
+    return done
