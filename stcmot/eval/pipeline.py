@@ -162,6 +162,40 @@ def _score_motmetrics(stream: Stream) -> Metrics:
     )
 
 
+# rows past a sequence's last frame: up to this many (or this share of the rows) are junk the
+# toolkits ignore (golden case S9); more are results of another sequence
+PAST_END_ROWS, PAST_END_SHARE = 10, 0.05
+
+
+def _check_last_frame(seq: Sequence, res: Results, gt_root: Path | None) -> None:
+    """Results with many rows past the sequence's last frame (its image count when its images
+    are there, else its last annotated frame) are not this sequence's: results of another
+    data set with the same sequence names, or of another frame rate. Refused in one line
+    instead of being scored; a few such rows are junk the toolkits ignore (with a warning)."""
+    if not len(res.frame):
+        return
+    last, source = seq.num_frames, "its last annotated frame"
+    folder = None if gt_root is None else gt_root / "sequences" / seq.name
+    if folder is not None and folder.is_dir():
+        from stcmot.data.io import IMAGE_SUFFIXES
+
+        count = sum(1 for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+        if count:
+            last, source = max(last, count), f"{count} images"
+    past = res.frame > last
+    n = int(past.sum())
+    if last and n > max(PAST_END_ROWS, PAST_END_SHARE * len(res.frame)):
+        row = int(np.argmax(res.frame))
+        line = int(res.lines[row]) if len(res.lines) and res.lines[row] else None
+        raise DataError(
+            f"{n} of {len(res.frame)} result rows are past sequence {seq.name}'s last frame "
+            f"{last} ({source}; they run to frame {int(res.frame.max())}): results of another "
+            "data set or frame rate? (nothing was scored)",
+            file=res.path,
+            line=line,
+        )
+
+
 def _first_image_size(folder: Path) -> tuple[int, int] | None:
     from stcmot.data.io import IMAGE_SUFFIXES, read_image_size
 
@@ -275,6 +309,7 @@ def evaluate(
             res = _in_memory(results, seq.name, fmt, missing, warn)
         else:
             res = _read(results_dir / f"{seq.name}.txt", seq.name, fmt, missing, warn)
+        _check_last_frame(seq, res, gt_root)
         kwargs: dict = {"warn": warn, "duplicates": duplicates}
         if protocol == "visdrone":
             size = (image_sizes or {}).get(seq.name) or seq.image_size

@@ -227,3 +227,17 @@ def test_s12_only_result_inside_ignore_region(tmp_path):
     res = [(1, 1, 150, 150, 50, 50, CAR)]
     m = run(tmp_path, gt, res).overall
     assert (m.fp, m.fn, m.ml) == (0, 1, 1)
+
+
+def test_results_of_another_sequence_are_refused_not_scored(tmp_path):
+    """A few rows past the last GT frame are junk the toolkits ignore (S9); results that run
+    far past it (another data set's sequence of the same name) are one line, naming the file
+    and the line of the last frame."""
+    from stcmot.errors import DataError
+
+    gt = [(f, 1, *BOX, CAR) for f in range(1, 21)]
+    res = [(f, 1, *BOX, CAR) for f in range(1, 61)]  # 40 of 60 rows past frame 20
+    with pytest.raises(DataError, match=r"40 of 60 result rows are past .* last frame 20") as e:
+        run(tmp_path, gt, res)
+    assert e.value.file.endswith(".txt") and e.value.line == 60
+    assert "nothing was scored" in e.value.one_line() and "\n" not in e.value.one_line()
