@@ -79,7 +79,7 @@ def test_track_video_colours_by_ground_truth_and_says_the_separation(tmp_path, c
     tracked boxes matched to GT identities, the picture coloured by them, the number printed."""
     from stcmot.data.sequence import Annotations
     from stcmot.data.sources import Source
-    from stcmot.track import SequenceResult, _plot_embeddings
+    from stcmot.loop import SequenceResult, _plot_embeddings
 
     rng = np.random.default_rng(1)
     frames = np.repeat(np.arange(1, 6), 2)  # two objects over five frames
