@@ -136,7 +136,7 @@ def tracking_metadata(net: nn.Module, input_size) -> dict:
         "stcmot": __version__,
         "recipe": getattr(net, "recipe", None),
         "input_size": [int(v) for v in input_size],
-        "decode": {k: getattr(net, k) for k in net.DECODE_KEYS},
+        "decode": net.decode_settings(),
         "temporal": {"tebm": net.tebm is not None, "tdrm": net.tdrm is not None},
     }
 
@@ -203,7 +203,7 @@ def write_model_safetensors(net: nn.Module, path: str | os.PathLike) -> Path:
 
         meta["network"] = describe_network(net)
     else:
-        meta["decode"] = {k: getattr(net, k) for k in net.DECODE_KEYS}
+        meta["decode"] = net.decode_settings()
     state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
     path = Path(path)
     atomic_write_bytes(path, save(state, metadata={SAFETENSORS_KEY: json.dumps(meta, default=str)}))

@@ -22,6 +22,7 @@ also has ``reset``/``step`` and is used as is where it already sits (validation 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 from collections.abc import Mapping
@@ -31,6 +32,9 @@ from typing import Any
 import numpy as np
 
 from stcmot.errors import StcmotError
+from stcmot.models.config import DecodeConfig
+
+DECODE_KEYS = tuple(f.name for f in dataclasses.fields(DecodeConfig))
 
 __all__ = [
     "DEVICES",
@@ -102,9 +106,7 @@ class TorchModel:
     def input_size(self) -> tuple[int, int]:
         return self.net.input_size
 
-    @property
-    def DECODE_KEYS(self) -> tuple[str, ...]:  # noqa: N802 (the network's class attribute)
-        return self.net.DECODE_KEYS
+    DECODE_KEYS = DECODE_KEYS  # the model.decode keys (the network's own list)
 
     def configure_decode(self, decode) -> None:
         self.net.configure_decode(decode)
@@ -233,14 +235,10 @@ class OnnxModel:
         self._decode.configure_decode((self.metadata or {}).get("decode") or {})
         self._prev: dict[str, np.ndarray] | None = None
 
-    DECODE_KEYS = property(lambda self: self._decode.DECODE_KEYS)
+    DECODE_KEYS = TorchModel.DECODE_KEYS
 
     def configure_decode(self, decode) -> None:
         self._decode.configure_decode(decode)
-
-    @property
-    def score_threshold(self) -> float:
-        return self._decode.score_threshold
 
     def reset(self) -> None:
         self._prev = None

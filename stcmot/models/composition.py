@@ -112,12 +112,7 @@ def describe_network(net) -> dict:
     """
     description = {
         "input_size": list(net.input_size),
-        "decode": {
-            "top_k": net.top_k,
-            "score_threshold": net.score_threshold,
-            "one_per_location": net.one_per_location,
-            "box_nms_iou": net.box_nms_iou,
-        },
+        "decode": net.decode_settings(),
         "slots": {
             slot: None if getattr(net, slot) is None else _describe_module(slot, getattr(net, slot))
             for slot in SLOTS

@@ -158,6 +158,10 @@ class DecodeOptions:
         self.one_per_location = decode.one_per_location
         self.box_nms_iou = decode.box_nms_iou
 
+    def decode_settings(self) -> dict[str, Any]:
+        """The decode options in force, as a ``model.decode`` mapping (what files record)."""
+        return {k: getattr(self, k) for k in self.DECODE_KEYS}
+
     def decode_maps(self, out: Mapping[str, Tensor], with_embeddings: bool = True):
         """:func:`decode` of a frame's head outputs with these options (no score threshold)."""
         return decode(
