@@ -136,6 +136,8 @@ class ValidationTracking(L.Callback):
         sequences: only these sequences (all when None).
         every_n_epochs: track after every n-th epoch and after the last; 0: after the last
             only.
+        bad_frames: ``skip``: bad frames are tracked through without detections
+            (``data.bad_frames``).
     """
 
     def __init__(
@@ -147,6 +149,7 @@ class ValidationTracking(L.Callback):
         categories: Sequence[int],
         sequences: Sequence[str] | None = None,
         every_n_epochs: int = 0,
+        bad_frames: str = "error",
     ) -> None:
         if every_n_epochs < 0:
             raise ValueError(f"every_n_epochs must be >= 0, got {every_n_epochs}")
@@ -156,6 +159,7 @@ class ValidationTracking(L.Callback):
         self.categories = np.asarray(categories, dtype=np.int64)
         self.sequences = None if sequences is None else list(sequences)
         self.every_n_epochs = int(every_n_epochs)
+        self.bad_frames = bad_frames
 
     @classmethod
     def from_recipe(cls, recipe: Mapping[str, Any]) -> ValidationTracking:
@@ -171,6 +175,7 @@ class ValidationTracking(L.Callback):
             categories=categories_of(recipe),
             sequences=data.get("val_sequences"),
             every_n_epochs=int(ev["track_every_n_epochs"]),
+            bad_frames=data.get("bad_frames", "error"),
         )
 
     def _due(self, epoch: int, last: int) -> bool:
@@ -201,6 +206,7 @@ class ValidationTracking(L.Callback):
                     categories=self.categories,
                     sequences=self.sequences,
                     share=share,
+                    bad_frames=self.bad_frames,
                 )
         finally:
             net.train(was_training)

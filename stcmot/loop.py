@@ -39,6 +39,7 @@ class SequenceResult:
     num_frames: int
     seconds: float
     embeddings: np.ndarray | None = None  # (N, D) when the model gave them
+    skipped: tuple[int, ...] = ()  # bad frames stepped without detections (--bad-frames skip)
 
     def as_results(self, format: str = "visdrone"):
         """The rows as the ``<seq>.txt`` file of ``format`` holds them (boxes rounded as
@@ -61,28 +62,53 @@ def track_source(
     on_frame=None,
 ) -> SequenceResult:
     """Step every frame 1..N of one sequence through the model (optional) and the tracker
-    (``on_frame()`` is called after each frame: a progress display elsewhere)."""
+    (``on_frame()`` is called after each frame: a progress display elsewhere).
+
+    A bad frame (in ``src.skip``, or failing to read when ``src.bad_frames`` is ``skip``) is
+    not given to the model; the tracker steps through it without detections (with the last
+    good image, for camera motion compensation), or not at all before the first good frame.
+    """
     tracker.reset()
     if net is not None:
         net.reset()
     rows: list[np.ndarray] = []
     embs: list[np.ndarray] = []
+    skipped: list[int] = []
     frame_iter = src.frames() if _is_generator(src.frames) else None  # videos are read in order
     bar = _progress(src, progress)
     start = time.perf_counter()
     f = 0
+    last = None  # the last good image
+    emb_dim = None  # the model's embedding size, for the empty detections of a bad frame
     # every frame 1..num_frames; a video until its decoder stops (its count is an estimate)
     while frame_iter is not None or f < src.num_frames:
         image = None
         if net is not None or src.frames is not None:
-            image = next(frame_iter, None) if frame_iter is not None else src.frames(f + 1)
-            if image is None:
-                break  # the video ended
+            if frame_iter is not None:
+                image = next(frame_iter, None)
+                if image is None:
+                    break  # the video ended
+            else:
+                image = _read(src, f + 1)
         f += 1
+        if image is None and (net is not None or src.frames is not None):  # a bad frame
+            skipped.append(f)
+            if last is not None:  # nothing to carry before the first good frame
+                tracks = tracker.update(Detections.empty(emb_dim), last)
+                if len(tracks):
+                    a = tracks.as_array()
+                    rows.append(np.column_stack([np.full(len(a), f), a]))
+                    if keep_embeddings and emb_dim is not None:
+                        embs.append(np.zeros((len(a), emb_dim), np.float32))
+            _tick(bar, on_frame)
+            continue
+        last = image
         if net is not None:
             dets = net.step(image)
         else:
             dets = Detections.from_array(src.detections.get(f, np.zeros((0, 6))))
+        if dets.embeddings is not None:
+            emb_dim = dets.embeddings.shape[1]
         tracks = tracker.update(dets, image)
         if len(tracks):
             a = tracks.as_array()  # (M, 8) x1,y1,x2,y2,id,score,class,det_index
@@ -92,10 +118,7 @@ def track_source(
                 e = np.zeros((len(a), dets.embeddings.shape[1]), np.float32)
                 e[idx >= 0] = dets.embeddings[idx[idx >= 0]]
                 embs.append(e)
-        if bar is not None:
-            bar.update(1)
-        if on_frame is not None:
-            on_frame()
+        _tick(bar, on_frame)
     seconds = time.perf_counter() - start
     if bar is not None:
         bar.close()
@@ -120,7 +143,48 @@ def track_source(
         f,
         seconds,
         np.concatenate(embs) if embs else None,
+        tuple(skipped),
     )
+
+
+def _video_frames(src: Source, skipped: set[int]):
+    """The images of the video file: a skipped frame shows the last good one darkened (grey
+    before the first good frame)."""
+    last = None
+    pending = 0  # skipped frames before the first good one
+    for f in range(1, src.num_frames + 1):
+        if f in skipped:
+            if last is None:
+                pending += 1
+            else:
+                yield last // 2
+            continue
+        image = src.frames(f)
+        for _ in range(pending):
+            yield np.full_like(image, 128)
+        pending = 0
+        last = image
+        yield image
+
+
+def _read(src: Source, f: int) -> np.ndarray | None:
+    """Frame ``f`` of ``src``, or None for a bad frame it may skip."""
+    if f in src.skip:
+        return None
+    try:
+        return src.frames(f)
+    except DataError as exc:
+        if src.bad_frames != "skip":
+            raise
+        print(f"stcmot: {exc.one_line()}: skipped (--bad-frames skip)", file=sys.stderr)
+        return None
+
+
+def _tick(bar, on_frame) -> None:
+    if bar is not None:
+        bar.update(1)
+    if on_frame is not None:
+        on_frame()
 
 
 def _plot_embeddings(src: Source, res: SequenceResult, path: Path) -> float | None:
@@ -232,9 +296,7 @@ def run_tracking(
             from stcmot.render import render_sequence
 
             images = (
-                src.frames()
-                if _is_generator(src.frames)
-                else (src.frames(f) for f in range(1, src.num_frames + 1))
+                src.frames() if _is_generator(src.frames) else _video_frames(src, set(res.skipped))
             )
             render_sequence(
                 images,
@@ -250,8 +312,10 @@ def run_tracking(
         fps = res.num_frames / res.seconds if res.seconds > 0 else float("inf")
         if not quiet:
             how = f" ({net.describe()})" if hasattr(net, "describe") else ""
+            n = len(res.skipped)
+            bad = f", {n} bad frame{'s' if n != 1 else ''} skipped" if n else ""
             print(
-                f"{src.name}: {res.num_frames} frames, {len(np.unique(res.ids))} tracks, "
+                f"{src.name}: {res.num_frames} frames{bad}, {len(np.unique(res.ids))} tracks, "
                 f"{fps:.1f} frames/s{how} -> {target}",
                 file=sys.stderr,
             )

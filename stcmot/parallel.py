@@ -45,6 +45,7 @@ class Job:
     video: bool = False
     compile: bool = False
     trust: bool = False  # --trust-checkpoint (a worker process does not inherit the setting)
+    bad_frames: str = "error"  # --bad-frames (the parent checked the frames already)
 
 
 def distributed_rank() -> tuple[int, int, int] | None:
@@ -74,7 +75,9 @@ def split_balanced(sizes: dict[str, int], parts: int) -> list[list[str]]:
 def _sources(job: Job):
     from stcmot.data.sources import detection_sources, model_sources
 
-    return model_sources(job.source) if job.source else detection_sources(job.detections)
+    if not job.source:
+        return detection_sources(job.detections)
+    return model_sources(job.source, bad_frames=job.bad_frames, progress=False)
 
 
 def open_job_model(job: Job, device: Any | None = None):
@@ -144,6 +147,9 @@ def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str]:
     )
     net = _STATE["net"]
     how = f" ({net.describe()})" if hasattr(net, "describe") else ""
+    if res.skipped:
+        n = len(res.skipped)
+        how = f"{how}, {n} bad frame{'s' if n != 1 else ''} skipped"
     return name, res.num_frames, len(np.unique(res.ids)), res.seconds, how
 
 

@@ -33,7 +33,15 @@ from stcmot.loop import (  # noqa: F401 (the loop's names, public here since the
 
 
 def track_and_evaluate(
-    net, gt_root, tracker_spec, protocol: str, *, categories, sequences=None, share=None
+    net,
+    gt_root,
+    tracker_spec,
+    protocol: str,
+    *,
+    categories,
+    sequences=None,
+    share=None,
+    bad_frames: str = "error",
 ):
     """Track a data set with a network and score it, in memory (no result files); returns the
     evaluator's ``EvalResult``, the numbers ``stcmot track`` then ``stcmot eval`` give.
@@ -48,11 +56,13 @@ def track_and_evaluate(
         share: ``(rank, world_size)`` of an initialised ``torch.distributed`` group: this
             process tracks its share of the sequences (a balanced split by frame count), the
             results of all ranks are gathered, and every rank returns the same scores.
+        bad_frames: ``skip``: the frames are checked first and bad ones tracked through
+            without detections (``data.bad_frames``); ``error``: a bad frame stops it.
     """
     from stcmot.data import load_sequences
     from stcmot.eval import evaluate
 
-    seqs = load_sequences(gt_root, sequences=sequences)
+    seqs = load_sequences(gt_root, sequences=sequences, bad_frames=bad_frames)
     mine = seqs
     if share is not None and share[1] > 1:
         from stcmot.parallel import split_balanced
@@ -61,10 +71,26 @@ def track_and_evaluate(
         mine = [s for s in seqs if s.name in names]
     tracker = build_tracker(tracker_spec)
     results = {}
-    for seq in mine:
-        src = Source(seq.name, seq.num_frames, seq.read_frame, path=Path(gt_root))
+    sources = [
+        Source(
+            seq.name,
+            seq.num_frames,
+            seq.read_frame,
+            path=Path(gt_root),
+            bad_frames=bad_frames,
+            frame_paths=seq.frame_paths,
+            image_size=seq.image_size,
+        )
+        for seq in mine
+    ]
+    if bad_frames == "skip":
+        from stcmot.data.sources import check_sources
+
+        # the fit's setup said it already: no line here
+        sources = check_sources(sources, bad_frames="skip", progress=False, quiet=True)
+    for src in sources:
         res = track_source(src, tracker, net, categories=categories, progress=False)
-        results[seq.name] = res.as_results()
+        results[src.name] = res.as_results()
     if share is not None and share[1] > 1:
         import torch.distributed as dist
 
@@ -209,6 +235,7 @@ def track(
     workers: int = 1,
     compile: bool = False,
     trust: bool = False,
+    bad_frames: str = "error",
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
     a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
@@ -244,6 +271,10 @@ def track(
             native bf16, else fp32), ``32``, ``bf16`` or ``16``; an ONNX graph runs in fp32.
         compile: ``torch.compile`` the backbone (PyTorch only; the first frame pays the
             compilation, :class:`stcmot.runtime.TorchModel`).
+        bad_frames: every frame of an image folder or data set is checked before tracking
+            (:func:`stcmot.data.sources.model_sources`): ``error`` refuses a bad one (missing,
+            empty, cut off, undecodable, another size) in one line; ``skip`` tracks through
+            bad frames without detections and counts them.
         trust: load a checkpoint that needs full unpickling (it runs any code the file
             carries; :func:`stcmot.checkpoints.trusted`).
         workers: track the sequences over this many processes (:mod:`stcmot.parallel`; the
@@ -262,18 +293,24 @@ def track(
     with trusted(trust):
         return _track(
             source, detections, ckpt, recipe, overrides, tracker, out, name, format, video,
-            resume, overwrite, progress, onnx, device, precision, workers, compile,
+            resume, overwrite, progress, onnx, device, precision, workers, compile, bad_frames,
         )  # fmt: skip
 
 
 def _track(
     source, detections, ckpt, recipe, overrides, tracker, out, name, format, video, resume,
-    overwrite, progress, onnx, device, precision, workers, compile,
+    overwrite, progress, onnx, device, precision, workers, compile, bad_frames,
 ) -> Path | None:  # fmt: skip
     from stcmot.checkpoints import is_trusted
     from stcmot.parallel import check_workers, distributed_rank
 
     check_workers(workers)
+    from stcmot.data.io import check_policy
+
+    try:
+        check_policy(bad_frames)
+    except StcmotError as exc:
+        raise StcmotError(exc.message, field="--bad-frames") from None
     if bool(source) == bool(detections):
         raise StcmotError(
             "stcmot track: give --source (a video, image folder or data set, with --ckpt) or --detections"
@@ -306,7 +343,11 @@ def _track(
             raise StcmotError("a live source is one stream: track it without torchrun")
         sources = [Source(live_name(source), 0, None)]
     else:
-        sources = model_sources(source) if source else detection_sources(detections)
+        sources = (
+            model_sources(source, bad_frames=bad_frames, progress=progress)
+            if source
+            else detection_sources(detections)
+        )
     if rank is not None:  # torchrun: this rank's share of the sequences, in this process
         from stcmot.parallel import split_balanced
 
@@ -405,6 +446,7 @@ def _track(
                 video=video,
                 compile=compile,
                 trust=is_trusted(),
+                bad_frames=bad_frames,
             ),
         )
     run_tracking(

@@ -304,6 +304,12 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
             file=sys.stderr,
             flush=True,
         )
+    # data.bad_frames=skip: what the check left out, once per file (val may share train's)
+    skipped = list({b.path: b for bad in dm.bad_frames.values() for b in bad}.values())
+    if skipped and os.environ.get("LOCAL_RANK", "0") == "0":
+        from stcmot.data.check import write_bad_frames
+
+        write_bad_frames(run_dir / "bad_frames.txt", skipped)
     trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
@@ -322,6 +328,14 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
             os.environ.pop(RUN_DIR_ENV, None)
         else:
             os.environ[RUN_DIR_ENV] = previous
+    if skipped and trainer.is_global_zero:
+        from stcmot.data.check import skipped_line
+
+        print(
+            f"stcmot: trained without {skipped_line(skipped).replace(' skipped', '')}: "
+            f"listed in {run_dir / 'bad_frames.txt'}",
+            file=sys.stderr,
+        )
     return run_dir
 
 

@@ -47,6 +47,14 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--detections", help="MOTChallenge det.txt file or folder (no model needed)"
     )
+    parser.add_argument(
+        "--bad-frames",
+        default="error",
+        choices=("error", "skip"),
+        help="a frame of a folder or data set that is missing, cut off or undecodable (all "
+        "are checked before tracking): error refuses it, skip tracks through it without "
+        "detections",
+    )
     parser.add_argument("--tracker", help="tracker name (default: the recipe's)")
     parser.add_argument("--out", help="folder for <seq>.txt results (default: a new run folder)")
     parser.add_argument("--format", choices=("visdrone", "mot"), default="visdrone")
@@ -90,6 +98,7 @@ def run_cli(args: argparse.Namespace) -> int:
         resume=args.resume,
         overwrite=args.overwrite,
         progress=not args.no_progress,
+        bad_frames=args.bad_frames,
     )
     print(f"results: {args.out or (folder or 'nothing tracked')}")
     return 0

@@ -36,6 +36,13 @@ class DataConfig:
             smaller one at ``val``) with these :class:`stcmot.synth.SynthConfig` settings,
             unless one written with the same settings is there already.
         require_images: readers refuse sequences without frames.
+        bad_frames: a frame whose image is missing, empty, cut off, undecodable or of another
+            size (found by the check at setup, or when it is read): ``error`` refuses the data
+            set in one line naming the first one; ``skip`` trains without those frames (never
+            frame t or t-1) and says how many, listed in the run folder's ``bad_frames.txt``.
+        check_frames: the check of every frame at setup: ``header`` (the header and the end
+            of each file: seconds for a whole data set) or ``decode`` (decodes every frame too:
+            minutes; finds files that are whole but damaged inside).
         classes: class index i is trained from the data set categories ``classes[i]`` (an id
             or a list of ids merged into one class). VisDrone: the paper's 10 classes.
         num_classes: C; must equal ``len(classes)``.
@@ -63,6 +70,8 @@ class DataConfig:
     test_sequences: list[str] | None = None
     synth: Annotated[dict | None, KwargsOf("stcmot.synth:SynthConfig", construct=True)] = None
     require_images: bool = True
+    bad_frames: Literal["error", "skip"] = "error"
+    check_frames: Literal["header", "decode"] = "header"
     classes: list[int | list[int]] = field(default_factory=lambda: list(range(1, 11)))
     num_classes: int = 10
     untrained: Literal["ignore", "drop"] = "ignore"

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import sys
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -34,7 +35,8 @@ class PairDataModule(L.LightningDataModule):
 
     After ``setup("fit")``, :attr:`num_ids` holds the number of training identities of each
     class (the size of each class's ReID classifier) and :attr:`class_counts` the number of
-    trained boxes of each class over all training frames.
+    trained boxes of each class over all training frames; :attr:`bad_frames` the frames of
+    each split that the setup check found bad (``data.bad_frames``).
     """
 
     def __init__(
@@ -55,6 +57,8 @@ class PairDataModule(L.LightningDataModule):
         self.num_ids: list[int] | None = None
         self.class_counts: list[int] | None = None  # trained boxes per class (training split)
         self.datasets: dict[str, FramePairDataset] = {}
+        # per split, the frames the setup check found bad (left out with data.bad_frames=skip)
+        self.bad_frames: dict[str, list] = {}
 
     @classmethod
     def from_recipe(cls, recipe) -> PairDataModule:
@@ -99,12 +103,39 @@ class PairDataModule(L.LightningDataModule):
                 file=root,
                 field=f"data.{split}",
             )
+        c = self.config
         seqs = load_sequences(
-            root, self.config.format, sequences=names, require_images=self.config.require_images
+            root,
+            c.format,
+            sequences=names,
+            require_images=c.require_images,
+            bad_frames=c.bad_frames,
         )
         if not seqs:
             raise DataError("no sequences found", file=root, field=f"data.{split}")
-        return label_sequences(seqs, self.class_map, drop_occlusion=self.config.drop_occlusion)
+        self._check_frames(split, seqs)
+        return label_sequences(seqs, self.class_map, drop_occlusion=c.drop_occlusion)
+
+    def _check_frames(self, split: str, seqs) -> None:
+        """Every frame's header and end at setup (``data.check_frames``): ``data.bad_frames``
+        ``error`` refuses the split here, ``skip`` records the frames to leave out."""
+        from stcmot.data.check import bad_frames_error, find_bad_frames, skipped_line
+
+        c = self.config
+        bad = find_bad_frames(seqs, decode=c.check_frames == "decode")
+        self.bad_frames[split] = bad
+        if not bad:
+            return
+        if c.bad_frames == "error":
+            raise bad_frames_error(
+                bad,
+                field=f"data.{split}",
+                hint="data.bad_frames=skip trains without the bad frames",
+            )
+        print(
+            f"stcmot: data.{split}: {skipped_line(bad)}; first: {bad[0].line()}",
+            file=sys.stderr,
+        )
 
     def _dataset(self, split: str, train: bool) -> FramePairDataset:
         labelled, num_ids = self._labelled(split)
@@ -125,6 +156,8 @@ class PairDataModule(L.LightningDataModule):
             min_overlap=c.min_overlap,
             seed=self.seed,
             reduced_decode=c.reduced_decode,
+            skip={(b.sequence, b.frame) for b in self.bad_frames.get(split, ())},
+            skip_unreadable=c.bad_frames == "skip",
         )
 
     def setup(self, stage: str | None = None) -> None:

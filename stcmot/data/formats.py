@@ -61,7 +61,9 @@ def load_sequences(root: str | os.PathLike, format: str | None = None, **kwargs)
     Args:
         root: the data set folder.
         format: a name in :data:`stcmot.data.DATASETS`; detected from the layout when None.
-        **kwargs: passed to the reader (``sequences=[names]``, ``require_images=False``).
+        **kwargs: passed to the reader (``sequences=[names]``, ``require_images=False``,
+            ``bad_frames="skip"``: missing frames are left for the frame check to find;
+            a plugin reader without that parameter is called without it).
 
     Returns:
         The sequences sorted by name.
@@ -72,5 +74,17 @@ def load_sequences(root: str | os.PathLike, format: str | None = None, **kwargs)
     """
     root = _check_root(root)
     reader = DATASETS.get(format if format is not None else detect_format(root))
+    if "bad_frames" in kwargs and not _takes(reader, "bad_frames"):
+        kwargs.pop("bad_frames")
     sequences = reader(root, **kwargs)
     return sorted(sequences, key=lambda s: s.name)
+
+
+def _takes(fn: Callable, name: str) -> bool:
+    import inspect
+
+    try:
+        params = inspect.signature(fn).parameters
+    except (TypeError, ValueError):
+        return True
+    return name in params or any(p.kind is p.VAR_KEYWORD for p in params.values())

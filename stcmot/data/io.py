@@ -34,6 +34,7 @@ __all__ = [
     "check_allowed",
     "check_unique",
     "check_frame_range",
+    "check_policy",
     "warn_if_empty",
     "max_frame",
     "select_sequences",
@@ -42,6 +43,9 @@ __all__ = [
     "REDUCTIONS",
     "decode_reduction",
     "list_frames",
+    "extend_frames",
+    "first_frame_size",
+    "check_image_file",
     "read_image",
     "read_image_size",
 ]
@@ -419,16 +423,22 @@ def list_frames(
     sequence: str,
     prefix: str = "",
     suffixes: tuple[str, ...] = IMAGE_SUFFIXES,
+    holes: bool = False,
 ) -> tuple[Path, ...]:
     """The images of one sequence, ``frame_paths[f - 1]`` for frame f.
 
     Files named ``<prefix><digits><suffix>`` (a suffix of ``suffixes``, case-insensitive) are
     frames, numbered by their digits; other files are ignored.
 
+    Args:
+        holes: a frame missing between 1 and the last one gets the path its file would have
+            (named like its neighbours) instead of an error: ``data.bad_frames: skip`` then
+            finds it missing and skips it (:mod:`stcmot.data.check`).
+
     Raises:
         DataError: the folder is missing or holds no frames, a frame number appears twice, the
-            numbering starts at 0, or a frame between 1 and the last one is missing (the
-            message names the sequence and the first missing frame number).
+            numbering starts at 0, or (unless ``holes``) a frame between 1 and the last one is
+            missing (the message names the sequence and the first missing frame number).
     """
     folder = Path(folder)
     if not folder.is_dir():
@@ -465,14 +475,77 @@ def list_frames(
             f"sequence {sequence}: frames are numbered from 1, found {names_sorted[0]}",
             file=folder,
         )
+    paths = tuple(folder / n for n in names_sorted)
     if num[-1] != len(num):
+        if holes:
+            return extend_frames(paths, int(num[-1]), numbers=num)
         missing = np.setdiff1d(np.arange(1, num[-1] + 1), num)
         raise DataError(
             f"sequence {sequence}: frame {missing[0]} is missing "
-            f"({len(missing)} of frames 1..{num[-1]} missing)",
+            f"({len(missing)} of frames 1..{num[-1]} missing; to go on without them: "
+            "data.bad_frames=skip for fit, --bad-frames skip for track)",
             file=folder,
         )
-    return tuple(folder / n for n in names_sorted)
+    return paths
+
+
+def check_policy(bad_frames: str) -> bool:
+    """True for ``skip``, False for ``error``; anything else is refused."""
+    if bad_frames not in ("error", "skip"):
+        raise DataError(f"expected 'error' or 'skip', got {bad_frames!r}", field="bad_frames")
+    return bad_frames == "skip"
+
+
+def extend_frames(
+    paths: tuple[Path, ...], num_frames: int, *, numbers: np.ndarray | None = None
+) -> tuple[Path, ...]:
+    """Frame paths 1..``num_frames`` from the existing ``paths`` (frame numbers ``numbers``,
+    default 1..len): a frame without a file gets the name its neighbours' pattern gives it
+    (the last digit run of the nearest earlier file, zero-padded to the same width), a path
+    that does not exist."""
+    if numbers is None:
+        numbers = np.arange(1, len(paths) + 1)
+    if not len(paths) or (len(paths) == num_frames and numbers[-1] == num_frames):
+        return tuple(paths)
+    by_number = dict(zip((int(n) for n in numbers), paths, strict=True))
+    out: list[Path] = []
+    template = paths[0]
+    for f in range(1, num_frames + 1):
+        path = by_number.get(f)
+        if path is None:
+            path = _frame_named(template, f)
+        else:
+            template = path
+        out.append(path)
+    return tuple(out)
+
+
+def _frame_named(template: Path, number: int) -> Path:
+    """``template`` with its last digit run replaced by ``number`` at the same width."""
+    runs = list(re.finditer(r"\d+", template.stem))
+    if not runs:
+        return template.with_name(f"{number}{template.suffix}")
+    last = runs[-1]
+    digits = str(number).zfill(len(last.group()))
+    stem = template.stem[: last.start()] + digits + template.stem[last.end() :]
+    return template.with_name(stem + template.suffix)
+
+
+def first_frame_size(paths: Iterable[Path], *, lenient: bool = False) -> tuple[int, int] | None:
+    """``(width, height)`` of a sequence from its first frame's header.
+
+    With ``lenient`` (``data.bad_frames: skip``), from the first frame whose header reads
+    (None when none does: every frame is then bad); otherwise the first frame's error raises.
+    """
+    paths = iter(paths)
+    if not lenient:
+        return read_image_size(next(paths))
+    for path in paths:
+        try:
+            return read_image_size(path)
+        except DataError:
+            continue
+    return None
 
 
 def read_image_size(path: str | Path) -> tuple[int, int]:
@@ -585,6 +658,52 @@ def read_image(path: str | Path, *, reduce: int = 1) -> np.ndarray:
     if image is None:
         raise DataError("cannot decode image (corrupt or not an image)", file=path)
     return image
+
+
+# the end of a file that a complete JPEG / PNG shows there (metadata after it is allowed)
+_TAIL_BYTES = 4096
+_PNG_IEND = b"IEND\xaeB`\x82"
+
+
+def check_image_file(
+    path: str | Path, size: tuple[int, int] | None = None, *, decode: bool = False
+) -> str | None:
+    """Why a frame file is bad, or None when it looks whole; never decodes unless ``decode``.
+
+    The fast check reads the header (the size, compared with ``size`` ``(w, h)`` when given)
+    and the last few KiB: a JPEG must have its end-of-image marker, a PNG its ``IEND`` chunk
+    (a cut-off copy has neither). Other formats are read through OpenCV for their size.
+    With ``decode``, the whole image is also decoded (what training will do; much slower).
+    """
+    path = Path(path)
+    if not path.is_file():
+        return "image file is missing"
+    try:
+        found = read_image_size(path)
+        if size is not None and tuple(found) != tuple(size):
+            return (
+                f"frame is {found[0]}x{found[1]} but the sequence's first frame is "
+                f"{size[0]}x{size[1]}"
+            )
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+            end = fh.seek(0, os.SEEK_END)
+            fh.seek(max(0, end - _TAIL_BYTES))
+            tail = fh.read()
+        if head.startswith(_JPEG_SOI) and b"\xff\xd9" not in tail:
+            # metadata longer than the tail window after the marker: look at the whole file
+            if end <= _TAIL_BYTES or _jpeg_truncated(path.read_bytes()):
+                return "truncated or corrupt JPEG (no end-of-image marker after the image data)"
+        if head.startswith(_PNG_SIGNATURE) and _PNG_IEND not in tail:
+            if end <= _TAIL_BYTES or _PNG_IEND not in path.read_bytes():
+                return "truncated PNG (no IEND chunk)"
+        if decode:
+            read_image(path)
+    except DataError as exc:
+        return exc.message
+    except OSError as exc:
+        return f"cannot read image: {exc.strerror or exc}"
+    return None
 
 
 def _jpeg_truncated(data: bytes) -> bool:

@@ -14,10 +14,12 @@ from stcmot.data.io import (
     check_boxes,
     check_frame_range,
     check_integer,
+    check_policy,
     check_unique,
+    extend_frames,
+    first_frame_size,
     list_frames,
     max_frame,
-    read_image_size,
     read_table,
     select_sequences,
     warn_if_empty,
@@ -124,7 +126,11 @@ def looks_like_mot(root: Path) -> bool:
 
 @DATASETS.register("mot")
 def read_mot(
-    root: str | Path, *, sequences: list[str] | None = None, require_images: bool = True
+    root: str | Path,
+    *,
+    sequences: list[str] | None = None,
+    require_images: bool = True,
+    bad_frames: str = "error",
 ) -> list[Sequence]:
     """MOTChallenge-style sequences (MOT15/16/17/20 and data sets converted to that layout).
 
@@ -141,6 +147,9 @@ def read_mot(
         require_images: when False, images are not looked at: ``frame_paths`` is empty,
             ``image_size`` comes from ``seqinfo.ini`` (else None) and ``num_frames`` from
             ``seqLength`` (else the last annotated frame).
+        bad_frames: ``skip``: holes in the frame numbering, and frames up to ``seqLength`` or
+            the last annotated frame past the last image, are missing frames, not errors (see
+            :func:`stcmot.data.read_visdrone`).
 
     Returns:
         The sequences sorted by name.
@@ -158,10 +167,11 @@ def read_mot(
             "no MOTChallenge sequences (folders with gt/gt.txt, seqinfo.ini or img1/)", file=root
         )
     names = select_sequences(names, sequences, root=root)
-    return [_read_one(root / name, require_images) for name in names]
+    skip = check_policy(bad_frames)
+    return [_read_one(root / name, require_images, skip) for name in names]
 
 
-def _read_one(folder: Path, require_images: bool) -> Sequence:
+def _read_one(folder: Path, require_images: bool, skip: bool = False) -> Sequence:
     name = folder.name
     info = read_seqinfo(folder / "seqinfo.ini") if (folder / "seqinfo.ini").is_file() else SeqInfo()
     gt_path = folder / "gt" / "gt.txt"
@@ -174,7 +184,9 @@ def _read_one(folder: Path, require_images: bool) -> Sequence:
         if not gt_path.is_file():
             raise DataError(f"sequence {name}: images without annotation file", file=gt_path)
         exts = (info.im_ext,) if info.im_ext else IMAGE_SUFFIXES
-        frames = list_frames(img_dir, sequence=name, suffixes=exts)
+        frames = list_frames(img_dir, sequence=name, suffixes=exts, holes=skip)
+        if skip and info.seq_length is not None and info.seq_length > len(frames):
+            frames = extend_frames(frames, info.seq_length)  # the last frames are missing
         if info.seq_length is not None and info.seq_length != len(frames):
             raise DataError(
                 f"sequence {name}: seqLength is {info.seq_length} but {img_dir} has "
@@ -182,15 +194,15 @@ def _read_one(folder: Path, require_images: bool) -> Sequence:
                 file=folder / "seqinfo.ini",
                 field="seqLength",
             )
-        image_size = read_image_size(frames[0])
-        if size is not None and size != image_size:
+        image_size = first_frame_size(frames, lenient=skip)
+        if image_size is not None and size is not None and size != image_size:
             raise DataError(
                 f"sequence {name}: imWidth x imHeight is {size[0]}x{size[1]} but "
                 f"{frames[0].name} is {image_size[0]}x{image_size[1]}",
                 file=folder / "seqinfo.ini",
                 field="imWidth",
             )
-        size = image_size
+        size = image_size or size
     elif not gt_path.is_file():
         raise DataError(f"sequence {name}: no annotation file", file=gt_path)
 
@@ -207,6 +219,8 @@ def _read_one(folder: Path, require_images: bool) -> Sequence:
         det = read_table(det_path, DET_COLUMNS, min_columns=6)
         check_boxes(det)  # ids are -1: no uniqueness check
 
+    if skip and require_images:  # annotated frames past the last image: missing frames
+        frames = extend_frames(frames, max(len(frames), max_frame(gt, det)))
     if require_images:
         num_frames = len(frames)
     elif info.seq_length is not None:

@@ -7,6 +7,8 @@ on plain indices.
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Collection
 from collections.abc import Sequence as Seq
 from dataclasses import asdict
 
@@ -29,7 +31,7 @@ from stcmot.data.transforms import (
     random_matrix,
     sample_pair_params,
 )
-from stcmot.errors import DataError
+from stcmot.errors import DataError, DataWarning
 
 FRAME_KEYS = ("image", "hm", "wh", "reg", "ind", "mask", "ids", "cls", "ignore")
 
@@ -51,6 +53,12 @@ class FramePairDataset(Dataset):
             letterbox shrinks it at least that much (JPEG's reduced decode: several times
             cheaper for VisDrone-size frames; boxes scaled exactly). Only for augmented items:
             validation keeps the official full-size letterbox.
+        skip: ``(sequence name, frame)`` of bad frames to leave out (``data.bad_frames: skip``,
+            :func:`stcmot.data.check.find_bad_frames`): they are never frame t, and a frame
+            t-1 the sampler draws on one moves forward to the next usable frame (so the gap
+            only shrinks).
+        skip_unreadable: a frame that fails to decode all the same is replaced by the next
+            item with a warning (``skip``); otherwise its error stops the run.
 
     Each item is ``{"prev": frame, "cur": frame, "meta": meta}`` where a frame holds
     ``image`` (3, h, w) float32 RGB in [0, 1]; ``hm`` (C, h/4, w/4); ``wh``, ``reg`` (K, 2);
@@ -72,6 +80,8 @@ class FramePairDataset(Dataset):
         min_overlap: float = MIN_OVERLAP,
         seed: int = 0,
         reduced_decode: bool = REDUCED_DECODE,
+        skip: Collection[tuple[str, int]] = (),
+        skip_unreadable: bool = False,
     ) -> None:
         self.sequences = list(sequences)
         for ls in self.sequences:
@@ -98,7 +108,25 @@ class FramePairDataset(Dataset):
         # (M, 2) rows of (sequence index, 1-based frame), all frames of all sequences
         seq_idx = np.repeat(np.arange(len(lengths)), lengths)
         starts = np.repeat(np.cumsum(lengths) - lengths, lengths)
-        self.index = np.stack([seq_idx, np.arange(lengths.sum()) - starts + 1], axis=1)
+        index = np.stack([seq_idx, np.arange(lengths.sum()) - starts + 1], axis=1)
+        # per sequence, the usable frames in order (all of them unless some are skipped)
+        self._usable: list[np.ndarray | None] = [None] * len(self.sequences)
+        by_name = {ls.sequence.name: i for i, ls in enumerate(self.sequences)}
+        offsets = np.cumsum(lengths) - lengths  # the index row of each sequence's frame 1
+        bad = np.zeros(len(index), bool)
+        for name, frame in skip:
+            s = by_name.get(name)
+            if s is not None and 1 <= frame <= lengths[s]:
+                bad[offsets[s] + frame - 1] = True
+        if bad.any():
+            for s in np.unique(seq_idx[bad]):
+                rows = index[(seq_idx == s) & ~bad]
+                self._usable[int(s)] = rows[:, 1]
+            index = index[~bad]
+            if not len(index):
+                raise DataError("every frame of the split is bad (data.bad_frames=skip)")
+        self.index = index
+        self.skip_unreadable = bool(skip_unreadable)
 
     def __len__(self) -> int:
         return int(self.index.shape[0])
@@ -113,12 +141,27 @@ class FramePairDataset(Dataset):
         s, t = (int(v) for v in self.index[item])
         n = self.sequences[s].sequence.num_frames
         p = int(self.sampler.previous(np.array([t]), n, rng)[0])
+        usable = self._usable[s]
+        if usable is not None:  # a skipped frame t-1: the next usable one (t at the latest)
+            p = int(usable[np.searchsorted(usable, p)])
         return s, p, t
 
     def __getitem__(self, index: int | tuple[int, int]) -> dict:
         """Item ``index``, or ``(item, epoch)`` as :class:`EpochShuffle` yields (a new draw of
         the pair gap and the augmentation every epoch)."""
         item, epoch = (int(index[0]), int(index[1])) if isinstance(index, tuple) else (index, 0)
+        if not self.skip_unreadable:
+            return self._item(item, epoch)
+        for k in range(len(self)):
+            try:
+                return self._item((item + k) % len(self), epoch)
+            except DataError as exc:  # passed the setup check but does not decode
+                warnings.warn(
+                    DataWarning(f"{exc.one_line()}: skipped (data.bad_frames=skip)"), stacklevel=2
+                )
+        raise DataError("no frame of the split can be read (data.bad_frames=skip)")
+
+    def _item(self, item: int, epoch: int) -> dict:
         rng = self._rng(item, epoch)
         s, p, t = self.pair_frames(item, rng)
         ls = self.sequences[s]

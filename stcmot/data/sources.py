@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import re
+import sys
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from stcmot.data.io import IMAGE_SUFFIXES, read_image, read_image_size, read_table
+from stcmot.data.io import IMAGE_SUFFIXES, read_image, read_table
 from stcmot.data.sequence import check_frame_size
 from stcmot.errors import DataError, StcmotError
 
@@ -25,6 +26,7 @@ __all__ = [
     "detection_sources",
     "image_folder_source",
     "model_sources",
+    "check_sources",
     "read_det_file",
     "video_source",
 ]
@@ -48,6 +50,12 @@ class Source:
         path: the video file, image folder, data set root or detection file.
         annotations: the ground truth of a data set's sequence (``Annotations``), else None:
             ``stcmot track --video`` then colours the embedding plot by ground-truth identity.
+        skip: frames known to be bad (:func:`stcmot.data.check.find_bad_frames`): not read;
+            the tracker steps through them without detections.
+        bad_frames: ``skip``: a frame that fails to read all the same is skipped like those;
+            ``error``: its error stops tracking.
+        frame_paths: the frame files (image folders and data sets), for the frame check.
+        image_size: ``(width, height)`` of the first frame, when known.
     """
 
     name: str
@@ -56,6 +64,10 @@ class Source:
     detections: dict[int, np.ndarray] = field(default_factory=dict)
     path: Path | None = None
     annotations: Any = None
+    skip: frozenset[int] = frozenset()
+    bad_frames: str = "error"
+    frame_paths: tuple[Path, ...] = ()
+    image_size: tuple[int, int] | None = None
 
 
 def _natural_key(path: Path) -> list:
@@ -63,17 +75,23 @@ def _natural_key(path: Path) -> list:
     return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", path.name)]
 
 
-def image_folder_source(folder: str | os.PathLike) -> Source:
+def image_folder_source(folder: str | os.PathLike, *, bad_frames: str = "error") -> Source:
     """A plain folder of images as one sequence, frames in natural name order.
 
     Files with a suffix of :data:`~stcmot.data.io.IMAGE_SUFFIXES` (any case) are frames,
     ``frame2.jpg`` before ``frame10.jpg``; the sequence is named after the folder.
 
+    Args:
+        bad_frames: ``skip``: the size comes from the first frame that reads, and a frame that
+            cannot be read is skipped when it comes (``error``: it stops tracking).
+
     Raises:
-        DataError: no images in the folder; the first image's header is unreadable (at once);
-            a frame that cannot be decoded or whose size differs from the first one (when it
-            is read).
+        DataError: no images in the folder; the first image's header is unreadable (at once,
+            unless ``skip``); a frame that cannot be decoded or whose size differs from the
+            first one (when it is read).
     """
+    from stcmot.data.io import check_policy, first_frame_size
+
     folder = Path(folder)
     files = sorted(
         (p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file()),
@@ -81,14 +99,23 @@ def image_folder_source(folder: str | os.PathLike) -> Source:
     )
     if not files:
         raise DataError("no images in folder", file=folder)
-    size = read_image_size(files[0])  # the first frame's header: a bad one fails before any work
+    # the first frame's header: a bad one fails before any work
+    size = first_frame_size(files, lenient=check_policy(bad_frames))
 
     def frame(f: int) -> np.ndarray:
         image = read_image(files[f - 1])
         check_frame_size(image, size, files[f - 1], folder.name)
         return image
 
-    return Source(folder.name, len(files), frame, path=folder)
+    return Source(
+        folder.name,
+        len(files),
+        frame,
+        path=folder,
+        bad_frames=bad_frames,
+        frame_paths=tuple(files),
+        image_size=size,
+    )
 
 
 def video_source(path: str | os.PathLike) -> Source:
@@ -136,17 +163,58 @@ def video_source(path: str | os.PathLike) -> Source:
     return Source(path.stem, count, frames, path=path)
 
 
-def model_sources(source: str | os.PathLike) -> list[Source]:
+def model_sources(
+    source: str | os.PathLike, *, bad_frames: str = "error", progress: bool = True
+) -> list[Source]:
     """Sequences from a video file, an image folder or a data set root (format detected).
 
     A folder that holds an image file directly is an image folder; any other folder is read
-    with :func:`stcmot.load_sequences`.
+    with :func:`stcmot.load_sequences`. Every frame of a folder or data set is checked first
+    (:func:`stcmot.data.check.find_bad_frames`: headers and file ends, seconds for a whole data
+    set), so a bad frame stops the run before any tracking, not hours in.
+
+    Args:
+        bad_frames: ``error``: a bad frame is refused in one line; ``skip``: bad frames (and
+            frames missing from the numbering or past the last image) are tracked through
+            without detections and counted.
+        progress: the check's progress bar on large sets.
 
     Raises:
         StcmotError: the source is missing, or a file that is not a video
             (:data:`VIDEO_SUFFIXES`).
-        DataError: what the video, image folder or data set reader raises.
+        DataError: what the video, image folder or data set reader raises; a bad frame
+            (``error``).
     """
+    sources = _model_sources(source, bad_frames)
+    return check_sources(sources, bad_frames=bad_frames, progress=progress)
+
+
+def check_sources(
+    sources: list[Source], *, bad_frames: str = "error", progress: bool = True, quiet: bool = False
+) -> list[Source]:
+    """The frame check of :func:`model_sources` over sources read from files (videos are
+    not checked: their decoder stops at a broken frame); returns them with ``skip`` set
+    (and, unless ``quiet``, one line on stderr saying how many)."""
+    from stcmot.data.check import bad_frames_error, find_bad_frames, skipped_line
+
+    bad = find_bad_frames([s for s in sources if s.frame_paths], progress=progress)
+    if not bad:
+        return sources
+    if bad_frames != "skip":
+        raise bad_frames_error(
+            bad, field=None, hint="--bad-frames skip tracks through the bad frames"
+        )
+    if not quiet:
+        print(f"stcmot: {skipped_line(bad)}; first: {bad[0].line()}", file=sys.stderr)
+    by_seq: dict[str, set[int]] = {}
+    for b in bad:
+        by_seq.setdefault(b.sequence, set()).add(b.frame)
+    for src in sources:
+        src.skip = frozenset(by_seq.get(src.name, ()))
+    return sources
+
+
+def _model_sources(source: str | os.PathLike, bad_frames: str) -> list[Source]:
     path = Path(source)
     if not path.exists():
         raise StcmotError("source not found", file=path)
@@ -157,13 +225,23 @@ def model_sources(source: str | os.PathLike) -> list[Source]:
             )
         return [video_source(path)]
     if any(p.suffix.lower() in IMAGE_SUFFIXES for p in path.iterdir()):
-        return [image_folder_source(path)]
+        return [image_folder_source(path, bad_frames=bad_frames)]
     from stcmot.data import load_sequences
 
-    return [
-        Source(seq.name, seq.num_frames, seq.read_frame, path=path, annotations=seq.annotations)
-        for seq in load_sequences(path)
-    ]
+    sources = []
+    for seq in load_sequences(path, bad_frames=bad_frames):
+        src = Source(
+            seq.name,
+            seq.num_frames,
+            seq.read_frame,
+            path=path,
+            annotations=seq.annotations,
+            bad_frames=bad_frames,
+            frame_paths=seq.frame_paths,
+            image_size=seq.image_size,
+        )
+        sources.append(src)
+    return sources
 
 
 # detections more than this many frames after the previous detected frame are a mistake

@@ -12,10 +12,12 @@ from stcmot.data.io import (
     check_boxes,
     check_frame_range,
     check_integer,
+    check_policy,
     check_unique,
+    extend_frames,
+    first_frame_size,
     list_frames,
     max_frame,
-    read_image_size,
     read_table,
     select_sequences,
     warn_if_empty,
@@ -70,6 +72,7 @@ def read_uavdt(
     sequences: list[str] | None = None,
     require_images: bool = True,
     whole: bool = True,
+    bad_frames: str = "error",
 ) -> list[Sequence]:
     """UAVDT MOT sequences (``M0101`` ... ``M1401``).
 
@@ -87,6 +90,8 @@ def read_uavdt(
         whole: False does not read ``_gt_whole.txt`` (every box category 1, no occlusion):
             the UAVDT evaluation needs only ``_gt.txt`` and ``_gt_ignore.txt``, and the
             DET file is the largest of the three.
+        bad_frames: ``skip``: holes in the frame numbering and annotations past the last
+            image are missing frames, not errors (see :func:`stcmot.data.read_visdrone`).
 
     Returns:
         The sequences sorted by name.
@@ -113,7 +118,10 @@ def read_uavdt(
             )
         img_names = {p.name for p in img_dir.iterdir() if p.is_dir()}
     names = select_sequences(gt_names | img_names, sequences, root=root)
-    return [_read_one(root, name, gt_names, img_names, require_images, whole) for name in names]
+    skip = check_policy(bad_frames)
+    return [
+        _read_one(root, name, gt_names, img_names, require_images, whole, skip) for name in names
+    ]
 
 
 def _read_one(
@@ -123,6 +131,7 @@ def _read_one(
     img_names: set[str],
     require_images: bool,
     read_whole: bool,
+    skip: bool = False,
 ) -> Sequence:
     gt_path = root / _GT / f"{name}_gt.txt"
     frames: tuple[Path, ...] = ()
@@ -134,8 +143,8 @@ def _read_one(
             )
         if name not in gt_names:
             raise DataError(f"sequence {name}: images without annotation file", file=gt_path)
-        frames = list_frames(root / _IMAGES / name, sequence=name, prefix=_FRAME_PREFIX)
-        size = read_image_size(frames[0])
+        frames = list_frames(root / _IMAGES / name, sequence=name, prefix=_FRAME_PREFIX, holes=skip)
+        size = first_frame_size(frames, lenient=skip)
 
     gt = read_table(gt_path, GT_COLUMNS, min_columns=6)
     warn_if_empty(gt, name)
@@ -159,6 +168,8 @@ def _read_one(
         ignore = read_table(ignore_path, IGNORE_COLUMNS, min_columns=6)
         check_boxes(ignore)  # ids are track-like and unique per frame, but not checked
 
+    if skip and require_images:  # annotated frames past the last image: missing frames
+        frames = extend_frames(frames, max(len(frames), max_frame(gt, whole, ignore)))
     num_frames = len(frames) if require_images else max_frame(gt, whole, ignore)
     for t in (gt, whole, ignore):
         if t is not None:

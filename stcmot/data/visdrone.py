@@ -11,10 +11,12 @@ from stcmot.data.io import (
     check_boxes,
     check_frame_range,
     check_integer,
+    check_policy,
     check_unique,
+    extend_frames,
+    first_frame_size,
     list_frames,
     max_frame,
-    read_image_size,
     read_table,
     select_sequences,
     warn_if_empty,
@@ -67,7 +69,11 @@ def looks_like_visdrone(root: Path) -> bool:
 
 @DATASETS.register("visdrone")
 def read_visdrone(
-    root: str | Path, *, sequences: list[str] | None = None, require_images: bool = True
+    root: str | Path,
+    *,
+    sequences: list[str] | None = None,
+    require_images: bool = True,
+    bad_frames: str = "error",
 ) -> list[Sequence]:
     """VisDrone2019-MOT (``VisDrone2019-MOT-train``, ``-val``, ``-test-dev``).
 
@@ -76,6 +82,9 @@ def read_visdrone(
         sequences: names to load (all when None).
         require_images: when False, images are not looked at: ``frame_paths`` is empty,
             ``image_size`` None and ``num_frames`` the last annotated frame.
+        bad_frames: ``skip``: a hole in the frame numbering, or annotations past the last
+            image, is not an error: those frames get the paths their files would have, for
+            :func:`stcmot.data.check.find_bad_frames` to find missing (``error``: refused).
 
     Returns:
         The sequences sorted by name; category 0 and 11 rows are in ``ignore``.
@@ -101,11 +110,17 @@ def read_visdrone(
             )
         img_names = {p.name for p in img_dir.iterdir() if p.is_dir()}
     names = select_sequences(ann_names | img_names, sequences, root=root)
-    return [_read_one(root, name, ann_names, img_names, require_images) for name in names]
+    skip = check_policy(bad_frames)
+    return [_read_one(root, name, ann_names, img_names, require_images, skip) for name in names]
 
 
 def _read_one(
-    root: Path, name: str, ann_names: set[str], img_names: set[str], require_images: bool
+    root: Path,
+    name: str,
+    ann_names: set[str],
+    img_names: set[str],
+    require_images: bool,
+    skip: bool,
 ) -> Sequence:
     ann_path = root / "annotations" / f"{name}.txt"
     frames: tuple[Path, ...] = ()
@@ -118,8 +133,8 @@ def _read_one(
             )
         if name not in ann_names:
             raise DataError(f"sequence {name}: images without annotation file", file=ann_path)
-        frames = list_frames(root / "sequences" / name, sequence=name)
-        size = read_image_size(frames[0])
+        frames = list_frames(root / "sequences" / name, sequence=name, holes=skip)
+        size = first_frame_size(frames, lenient=skip)
 
     table = read_table(ann_path, COLUMNS)
     warn_if_empty(table, name)
@@ -129,6 +144,8 @@ def _read_one(
     cat = table.col("category")
     is_ignore = (cat == IGNORE_CATEGORIES[0]) | (cat == IGNORE_CATEGORIES[1])  # (N,)
     check_unique(table, ~is_ignore)
+    if skip and require_images:  # annotated frames past the last image: missing frames
+        frames = extend_frames(frames, max(len(frames), max_frame(table)))
     num_frames = len(frames) if require_images else max_frame(table)
     check_frame_range(table, num_frames, name)
 

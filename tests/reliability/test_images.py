@@ -31,7 +31,10 @@ def test_missing_frame_in_the_middle(visdrone, tmp_path, tiny_ckpt, capsys):
     with pytest.raises(DataError) as exc:
         load_sequences(visdrone)
     assert exc.value.file == str(folder)
-    assert exc.value.message == f"sequence {SEQ}: frame 2 is missing (1 of frames 1..4 missing)"
+    assert exc.value.message == (
+        f"sequence {SEQ}: frame 2 is missing (1 of frames 1..4 missing; to go on without them: "
+        "data.bad_frames=skip for fit, --bad-frames skip for track)"
+    )
     code, _, err = _track(capsys, tiny_ckpt, visdrone, tmp_path / "out")
     user_error(code, err, f"{folder}: sequence {SEQ}: frame 2 is missing")
     nothing_left(tmp_path, "out")
@@ -47,7 +50,8 @@ def test_truncated_jpeg_in_the_middle(visdrone, tmp_path, tiny_ckpt, capsys, kee
         seq.read_frame(3)
     assert exc.value.file == str(path)
     code, _, err = _track(capsys, tiny_ckpt, visdrone, tmp_path / "out")
-    user_error(code, err, f"{path}: truncated or corrupt JPEG")
+    # found by the check before tracking, not when frame 3 comes
+    user_error(code, err, f"{path}: sequence {SEQ} frame 3: truncated or corrupt JPEG")
     nothing_left(tmp_path, "out")
 
 
@@ -65,7 +69,7 @@ def test_file_that_is_not_an_image(visdrone, tmp_path, tiny_ckpt, capsys):
     with pytest.raises(DataError, match="cannot decode image"):
         read_image(path)
     code, _, err = _track(capsys, tiny_ckpt, visdrone, tmp_path / "out")
-    user_error(code, err, f"{path}: cannot decode image (corrupt or not an image)")
+    user_error(code, err, f"{path}: sequence {SEQ} frame 2: not a readable image")
     nothing_left(tmp_path, "out")
 
 
@@ -74,7 +78,7 @@ def test_zero_byte_frame(visdrone, tmp_path, tiny_ckpt, capsys, frame):
     path = _frame(visdrone, frame)
     path.write_bytes(b"")
     code, _, err = _track(capsys, tiny_ckpt, visdrone, tmp_path / "out")
-    user_error(code, err, f"{path}: image file is empty (0 bytes)")
+    user_error(code, err, f"{path}: ", "image file is empty (0 bytes)")
     nothing_left(tmp_path, "out")
 
 
@@ -113,7 +117,7 @@ def test_mixed_frame_sizes(visdrone, tmp_path, tiny_ckpt, capsys):
     with pytest.raises(DataError, match="frame is 200x120 but the sequence's first frame is"):
         seq.read_frame(3)
     code, _, err = _track(capsys, tiny_ckpt, visdrone, tmp_path / "out")
-    user_error(code, err, f"{path}: sequence {SEQ}: frame is 200x120", "160x96")
+    user_error(code, err, f"{path}: sequence {SEQ} frame 3: frame is 200x120", "160x96")
     nothing_left(tmp_path, "out")
 
 
@@ -122,7 +126,7 @@ def test_mixed_sizes_in_a_plain_image_folder(visdrone, tmp_path, tiny_ckpt, caps
     path = _frame(visdrone, 4)
     assert cv2.imwrite(str(path), cv2.resize(cv2.imread(str(path)), (80, 48)))
     code, _, err = _track(capsys, tiny_ckpt, folder, tmp_path / "out")
-    user_error(code, err, f"{path}: sequence {SEQ}: frame is 80x48")
+    user_error(code, err, f"{path}: sequence {SEQ} frame 4: frame is 80x48")
     nothing_left(tmp_path, "out")
 
 
