@@ -588,3 +588,11 @@ def test_gpu_train_tiny_on_the_cpu(tmp_path):
     doc = __import__("json").loads((tmp_path / "t.json").read_text())
     assert [r["steps"] for r in doc["rows"]] == [12, 12]
     assert all(r["hm_first10"] > 0 and r["pairs_per_s"] > 0 for r in doc["rows"])
+
+
+def test_frame_check_benchmark_finds_the_cut_frame_in_each_mode():
+    out = run("frame_check.py", "--frames", "20", "--size", "128x96", "--repeat", "1")
+    lines = out.splitlines()
+    modes = [line.split()[0] for line in lines if line.startswith(("header", "decode"))]
+    assert modes == ["header", "decode"], out
+    assert "cheaper than decoding" in out
