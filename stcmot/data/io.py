@@ -343,15 +343,25 @@ def check_unique(
         )
 
 
+# what check_frame_range adds when the frames are images (a row past the last image)
+PAST_IMAGES_HINT = (
+    "; rows for frames without images: to go on without them, data.bad_frames=skip for fit, "
+    "--bad-frames skip for track"
+)
+
+
 def check_frame_range(
-    table: Table, num_frames: int, sequence: str, *, frame: str = "frame"
+    table: Table, num_frames: int, sequence: str, *, frame: str = "frame", hint: str = ""
 ) -> None:
-    """Every row's frame is within 1..num_frames (the images of the sequence)."""
+    """Every row's frame is within 1..num_frames (the images of the sequence); ``hint`` ends
+    the message (:data:`PAST_IMAGES_HINT` when ``num_frames`` counts images)."""
     _first(
         table,
         table.col(frame) > num_frames,
         frame,
-        lambda x: f"frame {_fmt(x)} is past the end of sequence {sequence} ({num_frames} frames)",
+        lambda x: (
+            f"frame {_fmt(x)} is past the end of sequence {sequence} ({num_frames} frames){hint}"
+        ),
     )
 
 

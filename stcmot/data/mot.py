@@ -10,6 +10,7 @@ import numpy as np
 
 from stcmot.data.io import (
     IMAGE_SUFFIXES,
+    PAST_IMAGES_HINT,
     Table,
     check_boxes,
     check_frame_range,
@@ -229,7 +230,7 @@ def _read_one(folder: Path, require_images: bool, skip: bool = False) -> Sequenc
         num_frames = max_frame(gt, det)
     for t in (gt, det):
         if t is not None:
-            check_frame_range(t, num_frames, name)
+            check_frame_range(t, num_frames, name, hint=PAST_IMAGES_HINT if frames else "")
 
     return Sequence(
         name=name,

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from stcmot.data.io import (
+    PAST_IMAGES_HINT,
     Table,
     check_allowed,
     check_boxes,
@@ -173,7 +174,7 @@ def _read_one(
     num_frames = len(frames) if require_images else max_frame(gt, whole, ignore)
     for t in (gt, whole, ignore):
         if t is not None:
-            check_frame_range(t, num_frames, name)
+            check_frame_range(t, num_frames, name, hint=PAST_IMAGES_HINT if frames else "")
 
     n = len(gt)
     category = np.ones(n, np.int64)

@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from stcmot.data.io import (
+    PAST_IMAGES_HINT,
     check_allowed,
     check_boxes,
     check_frame_range,
@@ -147,7 +148,7 @@ def _read_one(
     if skip and require_images:  # annotated frames past the last image: missing frames
         frames = extend_frames(frames, max(len(frames), max_frame(table)))
     num_frames = len(frames) if require_images else max_frame(table)
-    check_frame_range(table, num_frames, name)
+    check_frame_range(table, num_frames, name, hint=PAST_IMAGES_HINT if frames else "")
 
     def build(t):
         return to_annotations(
