@@ -24,6 +24,7 @@ import os
 import re
 import types
 import typing
+import weakref
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, Union
@@ -757,7 +758,35 @@ def load_recipe(
         check_plugins(resolved, plugins, loaded)
     cfg = OmegaConf.create(resolved)
     OmegaConf.set_struct(cfg, True)
+    _remember_command_line(
+        cfg, (k for k, (source, _) in loaded.origins.items() if source.startswith(_CLI))
+    )
     return cfg
+
+
+# per loaded recipe (by identity, while it lives): the dotted keys the overrides set
+_COMMAND_LINE: dict[int, tuple[weakref.ref, frozenset[str]]] = {}
+
+
+def _remember_command_line(cfg, keys: Iterable[str]) -> None:
+    ident = id(cfg)
+    _COMMAND_LINE[ident] = (
+        weakref.ref(cfg, lambda _ref, i=ident: _COMMAND_LINE.pop(i, None)),
+        frozenset(keys),
+    )
+
+
+def command_line_keys(cfg) -> frozenset[str]:
+    """The dotted keys of a recipe from :func:`load_recipe` that its ``overrides`` set
+    (``data.train``, ``data.synth``, ``data.synth.seed``, ...); empty for any other config.
+
+    What a recipe file chose and what the user changed on top of it are then told apart:
+    ``data.synth`` from the file writes a synthetic data set only where the file puts it.
+    """
+    entry = _COMMAND_LINE.get(id(cfg))
+    if entry is None or entry[0]() is not cfg:
+        return frozenset()
+    return entry[1]
 
 
 def recipe_to_yaml(cfg) -> str:

@@ -59,15 +59,24 @@ class PairDataModule(L.LightningDataModule):
         self.datasets: dict[str, FramePairDataset] = {}
         # per split, the frames the setup check found bad (left out with data.bad_frames=skip)
         self.bad_frames: dict[str, list] = {}
+        # the splits whose missing root data.synth may create (from_recipe: not a root the
+        # command line moved while data.synth came from the recipe file)
+        self.synth_creates: frozenset[str] = frozenset({"train", "val"})
 
     @classmethod
     def from_recipe(cls, recipe) -> PairDataModule:
         """Build from a whole recipe (name, path or loaded config): ``data`` and ``seed``."""
-        if isinstance(recipe, (str, Path)):
-            from stcmot.config import load_recipe
+        from stcmot.config import command_line_keys, load_recipe
 
+        if isinstance(recipe, (str, Path)):
             recipe = load_recipe(recipe)
-        return cls(recipe["data"], seed=int(recipe["seed"]))
+        dm = cls(recipe["data"], seed=int(recipe["seed"]))
+        cli = command_line_keys(recipe)
+        if not any(k == "data.synth" or k.startswith("data.synth.") for k in cli):
+            # data.synth from the recipe file writes only where the file puts the data: a
+            # root moved on the command line is the user's data, never filled unasked
+            dm.synth_creates = frozenset(s for s in ("train", "val") if f"data.{s}" not in cli)
+        return dm
 
     # -- preparation ---------------------------------------------------------------------------
     def prepare_data(self) -> None:
@@ -88,7 +97,13 @@ class PairDataModule(L.LightningDataModule):
         for split, conf in (("train", train), ("val", val)):
             root = getattr(self.config, split)
             if root:  # a cache: generated on first use, again when data.synth changes
-                ensure_synthesized(root, conf, progress="bar")
+                ensure_synthesized(
+                    root,
+                    conf,
+                    progress="bar",
+                    create=split in self.synth_creates,
+                    what=f"data.{split}",
+                )
 
     def _labelled(self, split: str) -> tuple[list[LabelledSequence], list[int]]:
         root = getattr(self.config, split)

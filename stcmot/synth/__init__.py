@@ -37,6 +37,9 @@ if TYPE_CHECKING:
 __all__ = [
     "SynthConfig",
     "synthesize",
+    "ensure_synthesized",
+    "check_owned",
+    "read_marker",
     "generate_sequence",
     "sequence_name",
     "add_cli_arguments",
@@ -196,26 +199,36 @@ def synthesize(
     into ``sequences/`` when complete; its annotation file is written (atomically) after that,
     and an older annotation file of the same name is deleted first. So a killed run leaves
     either a complete sequence, or a sequence folder without annotations (which readers
-    reject), never a partial one with annotations. Existing ``synth_NNNN`` outputs with the
-    same names are replaced; nothing else under ``out_dir`` is touched.
+    reject), never a partial one with annotations. ``synth.json`` is written first (marked
+    incomplete) and again at the end with the per-sequence facts: it is the mark that the
+    folder is the generator's. Existing ``synth_NNNN`` outputs with the same names are
+    replaced; nothing else under ``out_dir`` is touched.
 
     Args:
-        out_dir: the data set root (created if missing).
+        out_dir: the data set root (created if missing): missing, empty, or holding a
+            data set this generator wrote (its ``synth.json``).
         config: what to generate (defaults: :class:`SynthConfig`).
         progress: ``True``: one line per sequence on stderr; ``"bar"``: a progress bar on
             stderr (one line when stderr is not a terminal).
 
     Returns:
         The sequence image folders, ``out_dir/sequences/synth_0000`` ...
+
+    Raises:
+        StcmotError: ``out_dir`` holds files the generator did not write (:func:`check_owned`).
     """
     import cv2
 
-    from stcmot._io import atomic_write, names_path
+    from stcmot._io import names_path
     from stcmot.data.writers import write_visdrone
 
     config = config or SynthConfig()
     out = Path(out_dir)
+    check_owned(out)
     seq_root, ann_root, tmp_root = out / "sequences", out / "annotations", out / _TMP
+    out.mkdir(parents=True, exist_ok=True)
+    # the marker first: a run killed from here on leaves a folder that is recognisably ours
+    _write_marker(out, config, None)
     for p in (seq_root, ann_root, tmp_root):
         p.mkdir(parents=True, exist_ok=True)
     params = [int(cv2.IMWRITE_JPEG_QUALITY), int(config.jpeg_quality)]
@@ -281,18 +294,7 @@ def synthesize(
             )
     if bar is not None:
         bar.close()
-    with atomic_write(out / "synth.json", "w") as fh:
-        json.dump(
-            {
-                "generator": "stcmot.synth",
-                "version": GENERATOR_VERSION,
-                "config": asdict(config),
-                "sequences": facts,
-            },
-            fh,
-            indent=1,
-        )
-        fh.write("\n")
+    _write_marker(out, config, facts)
     try:
         tmp_root.rmdir()
     except OSError:
@@ -377,30 +379,113 @@ def _parse_size(text: str) -> tuple[int, int]:
 _OPTION = {"jpeg_quality": "--quality", "night_fraction": "--night-fraction"}
 
 
+MARKER = "synth.json"  # the generator's mark on a folder it owns (written first and last)
+
+
+def _write_marker(out: Path, config: SynthConfig, facts: list | None) -> None:
+    from stcmot._io import atomic_write
+
+    body = {
+        "generator": "stcmot.synth",
+        "version": GENERATOR_VERSION,
+        "complete": facts is not None,
+        "config": asdict(config),
+        "sequences": facts or [],
+    }
+    with atomic_write(out / MARKER, "w") as fh:
+        json.dump(body, fh, indent=1)
+        fh.write("\n")
+
+
+def read_marker(out: str | os.PathLike) -> dict | None:
+    """The generator's ``synth.json`` of ``out`` (its config, version, whether the writing
+    finished), or None when the folder has none, or one the generator did not write."""
+    try:
+        facts = json.loads((Path(out) / MARKER).read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(facts, dict) or not isinstance(facts.get("config"), dict):
+        return None
+    if facts.get("generator", "stcmot.synth") != "stcmot.synth":
+        return None
+    facts.setdefault("version", 1)
+    facts.setdefault("complete", True)  # before the first-and-last marker: written last
+    facts["config"].setdefault("transient_fraction", 0.0)  # written before the option existed
+    return facts
+
+
+def _has_content(out: Path) -> bool:
+    return out.is_dir() and any(p.name not in (_LOCK, _TMP) for p in out.iterdir())
+
+
+def check_owned(out: str | os.PathLike, *, what: str | None = None) -> None:
+    """Refuse, in one line, to write into ``out`` unless it is missing, empty, or a data set
+    this generator wrote (its :data:`MARKER`): a folder of someone's own data (a VisDrone copy
+    whose sequences happen to be named ``synth_*`` included) is never rewritten.
+
+    Args:
+        what: the option or recipe key that named the folder (for the message).
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise StcmotError("exists and is not a folder", file=out, field=what)
+    if not _has_content(out) or read_marker(out) is not None:
+        return
+    raise StcmotError(
+        f"holds files stcmot synth did not write (no {MARKER} of its own), so it is never "
+        "written into: choose an empty or new folder for a synthetic data set"
+        + (
+            ", or set data.synth=null to train on the data that is there"
+            if what and what.startswith("data.")
+            else ", or delete the folder's contents yourself"
+        ),
+        file=out,
+        field=what,
+    )
+
+
 def _remove_previous(out: Path) -> None:
-    """Delete what an earlier ``stcmot synth`` wrote in ``out`` (its synth_* names only)."""
+    """Delete what an earlier ``stcmot synth`` wrote in ``out`` (its synth_* names only).
+
+    Its marker stays, marked incomplete first: a kill half-way leaves a folder that is still
+    recognisably the generator's, and that is never taken for a finished data set.
+    """
+    facts = read_marker(out)
+    if facts is not None and facts["complete"]:
+        from stcmot._io import atomic_write
+
+        with atomic_write(out / MARKER, "w") as fh:
+            json.dump({**facts, "complete": False}, fh, indent=1)
+            fh.write("\n")
     for p in sorted((out / "sequences").glob("synth_*")):
         if p.is_dir() and _NAME.fullmatch(p.name):
             shutil.rmtree(p)
     for p in sorted((out / "annotations").glob("synth_*.txt")):
         if _NAME.fullmatch(p.stem):
             p.unlink()
-    (out / "synth.json").unlink(missing_ok=True)
     shutil.rmtree(out / _TMP, ignore_errors=True)
 
 
 def ensure_synthesized(
-    out_dir: str | os.PathLike, config: SynthConfig, *, progress: bool | str = False
+    out_dir: str | os.PathLike,
+    config: SynthConfig,
+    *,
+    progress: bool | str = False,
+    create: bool = True,
+    what: str | None = None,
 ) -> bool:
     """Write the data set unless ``out_dir`` already holds exactly this one (a cache).
 
-    * ``out_dir`` missing or empty: generate it.
-    * its ``synth.json`` was written with the same config by this generator version: keep it
-      (nothing is read or written).
-    * a synthetic data set of another config, or one whose writing was killed (``synth_*``
-      outputs without ``synth.json``, which is written last): its ``synth_*`` outputs are
+    * ``out_dir`` missing: generated when ``create`` (the caller asked for synthetic data
+      there), else refused in one line.
+    * ``out_dir`` empty: generated.
+    * its ``synth.json`` says this generator version finished writing it with the same
+      config: kept (nothing is read or written).
+    * a synthetic data set of another config, an older generator or whose writing was killed
+      (its ``synth.json``, written first, marked incomplete): its ``synth_*`` outputs are
       deleted and it is generated again, with a :class:`~stcmot.errors.DataWarning`.
-    * a folder without ``synth_*`` outputs (a user's own data): kept as it is.
+    * anything else (someone's own data, whatever its names): refused in one line, never
+      written into (:func:`check_owned`).
 
     Processes that ensure the same folder at once (parallel fits of one recipe) take turns
     under a file lock (``out_dir/.synth-lock``): the first writes the data set, the others wait
@@ -408,15 +493,31 @@ def ensure_synthesized(
 
     Args:
         progress: say so on stderr when it writes (``"bar"``: with a progress bar).
+        create: a missing ``out_dir`` may be created (False: refused, naming ``what``).
+        what: the recipe key or option that named the folder (for the messages).
 
     Returns:
         True when the data set was (re)generated.
+
+    Raises:
+        StcmotError: ``out_dir`` is missing and not ``create``, or holds other data.
     """
     from stcmot._io import exclusive_lock
 
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise StcmotError("exists and is not a folder", file=out)
+        raise StcmotError("exists and is not a folder", file=out, field=what)
+    if not out.exists() and not create:
+        key = what or "the folder"
+        raise StcmotError(
+            f"does not exist; the recipe's data.synth writes a synthetic data set only where "
+            f"the recipe puts it: to train on your data, fix {key} (and set data.synth=null); "
+            f"for a synthetic data set here, pass data.synth on the command line too or run "
+            f"stcmot synth --out {out} first",
+            file=out,
+            field=what,
+        )
+    check_owned(out, what=what)
 
     def waiting() -> None:
         if progress:
@@ -434,27 +535,17 @@ def ensure_synthesized(
 
 def _ensure_locked(out: Path, config: SynthConfig, progress: bool | str) -> bool:
     wanted = json.loads(json.dumps(asdict(config)))
-    if any(p.name not in (_LOCK, _TMP) for p in out.iterdir()):
-        meta = out / "synth.json"
-        written = version = None
-        if meta.is_file():
-            try:
-                facts = json.loads(meta.read_text())
-                written, version = facts.get("config"), facts.get("version", 1)
-            except (OSError, ValueError, AttributeError):
-                written = None
-        if isinstance(written, dict):  # written before the option existed: none, the same data
-            written.setdefault("transient_fraction", 0.0)
-        if written == wanted and version == GENERATOR_VERSION:
-            return False
-        ours = any(_NAME.fullmatch(p.name) for p in (out / "sequences").glob("synth_*"))
-        if not ours and not meta.is_file():
+    if _has_content(out):
+        check_owned(out)  # another process may have written there while this one waited
+        facts = read_marker(out)
+        written, version = facts["config"], facts["version"]
+        if written == wanted and version == GENERATOR_VERSION and facts["complete"]:
             return False
         from stcmot.errors import DataWarning
 
         why = (
-            "is incomplete"
-            if not written
+            "is incomplete (its writing was interrupted)"
+            if not facts["complete"]
             else "was written with other data.synth settings"
             if written != wanted
             else f"was written by an older generator (version {version}, now {GENERATOR_VERSION})"
@@ -502,6 +593,7 @@ def run_cli(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise StcmotError("exists and is not a folder", field="--out", file=out)
     if out.is_dir() and any(out.iterdir()):
+        check_owned(out, what="--out")  # --overwrite or not: never someone else's data
         if not args.overwrite:
             raise StcmotError(
                 "the folder exists and is not empty; pass --overwrite to replace a previous synthetic data set",

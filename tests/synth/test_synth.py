@@ -335,17 +335,71 @@ def test_ensure_synthesized_is_a_cache_keyed_on_the_config(tmp_path):
         assert ensure_synthesized(root, fewer) is True
     assert json.loads((root / "synth.json").read_text())["version"] > 1
 
-    # a killed generation (synth.json is written last): generated again
-    (root / "synth.json").unlink()
+    # a killed generation (synth.json is written first, marked incomplete): generated again
+    meta = json.loads((root / "synth.json").read_text())
+    (root / "synth.json").write_text(json.dumps({**meta, "complete": False}))
     with pytest.warns(DataWarning, match="is incomplete"):
         assert ensure_synthesized(root, fewer) is True
-    assert (root / "synth.json").is_file()
+    assert json.loads((root / "synth.json").read_text())["complete"] is True
 
-    # a folder of the user's own data is never touched
+
+def test_a_kill_at_any_point_leaves_a_folder_that_is_recognisably_ours(tmp_path, monkeypatch):
+    import stcmot.synth as synth
+
+    root = tmp_path / "train"
+    calls = []
+
+    def killed(config, i):  # the generator dies while drawing the second sequence
+        calls.append(i)
+        if i == 1:
+            raise KeyboardInterrupt
+        return real(config, i)
+
+    real = synth.generate_sequence
+    monkeypatch.setattr(synth, "generate_sequence", killed)
+    with pytest.raises(KeyboardInterrupt):
+        synth.synthesize(root, SynthConfig(sequences=2, frames=2, size=(96, 64)))
+    monkeypatch.setattr(synth, "generate_sequence", real)
+    marker = synth.read_marker(root)
+    assert marker is not None and marker["complete"] is False and calls == [0, 1]
+    from stcmot.errors import DataWarning
+
+    with pytest.warns(DataWarning, match="is incomplete"):
+        assert synth.ensure_synthesized(root, SynthConfig(sequences=2, frames=2, size=(96, 64)))
+    assert synth.read_marker(root)["complete"] is True
+
+
+@pytest.mark.parametrize("named_like_ours", [False, True])
+def test_the_users_own_data_is_never_written_into(tmp_path, named_like_ours):
+    from stcmot.errors import StcmotError
+    from stcmot.synth import ensure_synthesized, synthesize
+
     own = tmp_path / "own"
-    (own / "sequences" / "street").mkdir(parents=True)
-    assert ensure_synthesized(own, tiny) is False
-    assert [p.name for p in (own / "sequences").iterdir()] == ["street"]
+    name = "synth_0000" if named_like_ours else "street"
+    (own / "sequences" / name).mkdir(parents=True)
+    (own / "annotations").mkdir()
+    (own / "annotations" / f"{name}.txt").write_text("1,1,1,1,5,5,1,1,0,0\n")
+    before = _files(own)
+    tiny = SynthConfig(sequences=1, frames=2, size=(96, 64))
+    for write in (lambda: ensure_synthesized(own, tiny), lambda: synthesize(own, tiny)):
+        with pytest.raises(StcmotError, match="holds files stcmot synth did not write"):
+            write()
+    assert _files(own) == before
+    # a marker of another program is not ours either
+    (own / "synth.json").write_text(json.dumps({"generator": "other", "config": {}}))
+    with pytest.raises(StcmotError, match="did not write"):
+        ensure_synthesized(own, tiny)
+
+
+def test_a_missing_folder_is_created_only_when_asked(tmp_path):
+    from stcmot.errors import StcmotError
+    from stcmot.synth import ensure_synthesized
+
+    tiny = SynthConfig(sequences=1, frames=2, size=(96, 64))
+    with pytest.raises(StcmotError, match="does not exist; the recipe's data.synth") as exc:
+        ensure_synthesized(tmp_path / "typo", tiny, create=False, what="data.train")
+    assert exc.value.field == "data.train" and not (tmp_path / "typo").exists()
+    assert ensure_synthesized(tmp_path / "asked", tiny, create=True)
 
 
 def _ensure_in_child(root: str, seed: int) -> bool:  # runs in a spawned process
