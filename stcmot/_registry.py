@@ -11,7 +11,7 @@ from collections.abc import Callable, Mapping
 from importlib import metadata
 from typing import Any
 
-from stcmot.errors import RegistryError, did_you_mean
+from stcmot.errors import RegistryError, StcmotError, did_you_mean
 
 __all__ = ["Registry", "ENTRY_POINT_PREFIX", "registries"]
 
@@ -233,7 +233,16 @@ class Registry:
             )
         self.check(spec, **given)
         args = {**given, **kwargs}
-        built = fn(**args)
+        try:
+            built = fn(**args)
+        except StcmotError:
+            raise
+        except _BUILD_ERRORS as exc:  # a value the builder cannot take (a negative width, ...)
+            shown = ", ".join(f"{k}={v!r}" for k, v in kwargs.items())
+            raise StcmotError(
+                f"cannot build {self.singular} {name!r}{f' with {shown}' if shown else ''}: "
+                f"{type(exc).__name__}: {_first_line(exc)}"
+            ) from exc
         try:  # what it was built from: a checkpoint of a Python-composed network records it
             built._stcmot_spec = {"kind": self.kind, "spec": {"name": name, **args}}
         except (AttributeError, TypeError):  # an object without attributes: nothing recorded
@@ -242,6 +251,15 @@ class Registry:
 
     def __repr__(self) -> str:
         return f"Registry({self.kind!r}, {len(self._entries)} entries)"
+
+
+# what a builder raises for a value it cannot take; anything else is a bug, not the user's
+_BUILD_ERRORS = (ValueError, TypeError, RuntimeError, ZeroDivisionError, OverflowError)
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else "(no message)"
 
 
 def _accepted(fn: Any) -> set[str] | None:

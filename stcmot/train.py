@@ -394,6 +394,13 @@ def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:
     dm = PairDataModule(data, seed=int(cfg.seed))
     saved = read_training_checkpoint(ckpt)
     hp = saved["hyper_parameters"]
+    if not isinstance(hp.get("recipe"), dict) or not isinstance(hp.get("num_ids"), list):
+        raise StcmotError(
+            f"{stage} needs a checkpoint that stcmot fit wrote from a recipe (with the "
+            "recipe and the training split's identities); this one holds the network alone: "
+            "score it with stcmot track then stcmot eval",
+            file=ckpt,
+        )
     module = STCMOTModule.from_recipe(hp["recipe"], hp["num_ids"])
     module.load_state_dict(saved["state_dict"])
     run_dir = start_run(cfg, stage, name)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from collections.abc import Mapping
 from pathlib import Path
@@ -147,10 +148,11 @@ class PairDataModule(L.LightningDataModule):
                 field=f"data.{split}",
                 hint="data.bad_frames=skip trains without the bad frames",
             )
-        print(
-            f"stcmot: data.{split}: {skipped_line(bad)}; first: {bad[0].line()}",
-            file=sys.stderr,
-        )
+        if os.environ.get("LOCAL_RANK", "0") == "0":  # once, not per process of a DDP run
+            print(
+                f"stcmot: data.{split}: {skipped_line(bad)}; first: {bad[0].line()}",
+                file=sys.stderr,
+            )
 
     def _dataset(self, split: str, train: bool) -> FramePairDataset:
         labelled, num_ids = self._labelled(split)
