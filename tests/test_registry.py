@@ -184,3 +184,33 @@ def test_offered_kwargs_go_only_where_accepted(reg):
     assert reg.build("wide", offer=offer) == ("wide", 8, 3)
     assert reg.build({"name": "wide", "dim": 2}, offer=offer) == ("wide", 2, 3)
     assert reg.build("any", offer=offer) == ["dim", "num_classes"]
+
+
+def test_a_value_the_builder_cannot_take_is_one_line(reg):
+    import torch
+
+    from stcmot.errors import StcmotError
+
+    @reg.register("conv")
+    def conv(width: int = 4):
+        return torch.nn.Conv2d(3, width, 3)
+
+    with pytest.raises(
+        StcmotError, match=r"cannot build thing.* 'conv' with width=-3: RuntimeError"
+    ):
+        reg.build({"name": "conv", "width": -3})
+    # the network names the recipe key; the cause stays chained for --debug
+    from stcmot.models.network import build_network
+
+    from omegaconf import OmegaConf
+
+    from stcmot.config import load_recipe
+
+    recipe = load_recipe(
+        "synthetic",
+        ["model.backbone={name: tiny}", "model.heads.det={name: centernet, in_channels: -3}"],
+    )
+    with pytest.raises(StcmotError) as exc:
+        build_network(OmegaConf.to_container(recipe.model, resolve=True), (64, 96))
+    assert exc.value.field == "model.heads.det" and "negative dimension" in exc.value.message
+    assert isinstance(exc.value.__cause__, RuntimeError)

@@ -179,7 +179,7 @@ def _build_at(key: str, registry, spec, **kwargs):
         if exc.file is not None:
             raise
         field = key if not exc.field else f"{key}.{exc.field}"
-        raise type(exc)(exc.message, field=field) from None
+        raise type(exc)(exc.message, field=field) from exc.__cause__  # --debug shows the cause
 
 
 def build_network(model: Mapping[str, Any], input_size=(608, 1088)) -> STCMOTNet:

@@ -97,3 +97,13 @@ def test_keys_renamed_by_another_version_are_listed(tmp_path, visdrone, capsys, 
     }
     torch.save(data, ckpt)
     _fails(capsys, tmp_path, visdrone, ckpt, "missing [det.", "unexpected [detector.")
+
+
+def test_validate_needs_a_fit_checkpoint_not_a_network_alone(visdrone, tiny_ckpt, tmp_path, capsys):
+    # a checkpoint with the recipe and weights but not the training split's identities
+    # (written by hand or by another tool): one line, not a KeyError
+    args = ["validate", "--recipe", "synthetic", "--ckpt", tiny_ckpt, f"data.train={visdrone}",
+            f"data.val={visdrone}", "data.synth=null", "model.backbone={name: tiny}",
+            "model.head_conv=16", "data.input_size=[64,96]", f"run.root={tmp_path}/runs"]  # fmt: skip
+    code, _, err = cli(capsys, *args)
+    user_error(code, err, f"{tiny_ckpt}: validate needs a checkpoint that stcmot fit wrote")
