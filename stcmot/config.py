@@ -83,11 +83,21 @@ def find_recipe(spec: str | os.PathLike, relative_to: Path | None = None) -> Pat
     then a bundled recipe of that name (``visdrone`` or ``visdrone.yaml``).
     """
     text = str(spec)
+    if not text.strip():
+        raise RecipeError(
+            f"the recipe is empty: give a recipe file or a bundled name "
+            f"({', '.join(list_recipes()) or 'none'})"
+        )
     candidates = [Path(text)] if relative_to is None else [relative_to / text, Path(text)]
     for cand in candidates:
         if cand.is_file():
             return cand
-        if cand.suffix not in (".yaml", ".yml") and cand.with_name(cand.name + ".yaml").is_file():
+        named = cand.name not in ("", ".", "..")  # a folder name cannot take a suffix
+        if (
+            named
+            and cand.suffix not in (".yaml", ".yml")
+            and cand.with_name(cand.name + ".yaml").is_file()
+        ):
             return cand.with_name(cand.name + ".yaml")
     stem = Path(text).name
     for suffix in ("", ".yaml"):

@@ -320,7 +320,9 @@ def _pin_to(root, d) -> list[str]:
     ]  # fmt: skip
 
 
-RECIPES = st.sampled_from(["synthetic", "synthetic-tdrm-cos", "visdrone", "nope", "recipe"])
+RECIPES = st.sampled_from(
+    ["synthetic", "synthetic", "synthetic-tdrm-cos", "visdrone", "nope", "recipe", "", ".."]
+)
 
 
 def _recipe(draw_value, world) -> str:

@@ -207,3 +207,10 @@ def test_tracker_value_errors_name_their_line(recipes, capsys, tracker, line, wh
     name = _write(recipes, "mine.yaml", f"base: base\ntracker:\n{tracker}")
     code, _, err = cli(capsys, "print-recipe", name)
     user_error(code, err, f"mine.yaml:{line}: {where}: ", message)
+
+
+@pytest.mark.parametrize("name", ["", " ", ".", "..", "/"])
+def test_an_empty_or_folder_recipe_name_is_one_line(capsys, name):
+    code, _, err = cli(capsys, "print-recipe", name)
+    user_error(code, err, "recipe")
+    assert "bundled" in err[0] or "bundled name" in err[0]
