@@ -6,7 +6,7 @@ import contextlib
 import functools
 import os
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -105,9 +105,20 @@ def check_output_dir(path: str | os.PathLike, what: str = "output folder") -> Pa
     return path
 
 
-def check_output_file(path: str | os.PathLike, what: str = "output file") -> Path:
+def check_output_file(
+    path: str | os.PathLike,
+    what: str = "output file",
+    *,
+    replaces: Callable[[Path], bool] | None = None,
+    kind: str = "",
+) -> Path:
     """Make sure ``path`` can be written (its folder writable, not a folder itself), before
     any work; nothing is created at ``path``.
+
+    Args:
+        replaces: when given, an existing ``path`` is replaced only if ``replaces(path)`` says
+            it is the ``kind`` of file this command writes (an earlier report, an earlier
+            export): a checkpoint or anything else given by mistake is never overwritten.
 
     Raises:
         StcmotError: naming the path and the cause.
@@ -117,8 +128,39 @@ def check_output_file(path: str | os.PathLike, what: str = "output file") -> Pat
     path = Path(path)
     if path.is_dir():
         raise StcmotError(f"{what}: a folder is in the way (expected a file)", file=path)
+    if replaces is not None and path.exists() and not _is_kind(replaces, path):
+        raise StcmotError(
+            f"{what}: a file that is not {kind} is in the way; it is never replaced: choose "
+            "another path, or move that file away",
+            file=path,
+        )
     check_output_dir(path.parent if str(path.parent) else Path("."), what=what)
     return path
+
+
+def _is_kind(test: Callable[[Path], bool], path: Path) -> bool:
+    try:
+        return bool(test(path))
+    except Exception:  # unreadable, or not that kind at all
+        return False
+
+
+def is_json_with(*keys: str) -> Callable[[Path], bool]:
+    """A test for :func:`check_output_file`: a JSON object with these top-level keys."""
+
+    def test(path: Path) -> bool:
+        import json
+
+        data = json.loads(path.read_text(encoding="utf-8"))
+        return isinstance(data, dict) and all(k in data for k in keys)
+
+    return test
+
+
+def is_png(path: Path) -> bool:
+    """A test for :func:`check_output_file`: a PNG image."""
+    with open(path, "rb") as fh:
+        return fh.read(8) == b"\x89PNG\r\n\x1a\n"
 
 
 @contextlib.contextmanager

@@ -141,6 +141,29 @@ def tracking_metadata(net: nn.Module, input_size) -> dict:
     }
 
 
+def is_stcmot_export(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a file ``stcmot export`` wrote (an ONNX graph with stcmot's metadata
+    or a ``.safetensors`` model file with its header key): what ``--out`` may replace."""
+    import json
+    import struct
+
+    from stcmot.checkpoints import SAFETENSORS_KEY
+
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(8)
+        if len(head) == 8:
+            (n,) = struct.unpack("<Q", head)
+            if 0 < n < 100_000_000 and fh.read(1) == b"{":  # a safetensors header
+                fh.seek(8)
+                header = json.loads(fh.read(n))
+                return SAFETENSORS_KEY in (header.get("__metadata__") or {})
+    import onnx
+
+    model = onnx.load(str(path), load_external_data=False)
+    return any(p.key == ONNX_METADATA_KEY for p in model.metadata_props)
+
+
 def _write_metadata(path: Path, meta: dict) -> None:
     import json
 

@@ -200,11 +200,10 @@ def test_a_value_the_builder_cannot_take_is_one_line(reg):
     ):
         reg.build({"name": "conv", "width": -3})
     # the network names the recipe key; the cause stays chained for --debug
-    from stcmot.models.network import build_network
-
     from omegaconf import OmegaConf
 
     from stcmot.config import load_recipe
+    from stcmot.models.network import build_network
 
     recipe = load_recipe(
         "synthetic",

@@ -31,10 +31,11 @@ def run_cli(args: argparse.Namespace) -> int:
         StcmotError: a malformed ``--input-size``, a bad checkpoint, an unexportable network.
     """
     from stcmot._io import check_output_file
-    from stcmot.export import export_onnx, verify_onnx
+    from stcmot.export import export_onnx, is_stcmot_export, verify_onnx
     from stcmot.models import load_model
 
-    check_output_file(args.out, what="--out")  # before the export, not after it
+    # before the export, not after it; an existing file is replaced only if it is an export
+    check_output_file(args.out, what="--out", replaces=is_stcmot_export, kind="an stcmot export")
     fmt = args.format or ("safetensors" if str(args.out).endswith(".safetensors") else "onnx")
     if fmt == "safetensors":
         if args.input_size:

@@ -62,11 +62,16 @@ def run_cli(args: argparse.Namespace) -> int:
     Raises:
         StcmotError: bad paths, malformed files, unknown sequences (one line, from the CLI).
     """
-    from stcmot._io import check_output_file
+    from stcmot._io import check_output_file, is_json_with
     from stcmot.eval import evaluate
 
     if args.json:  # before the work: a report that cannot be written is said at once
-        check_output_file(args.json, what="--json")
+        check_output_file(
+            args.json,
+            what="--json",
+            replaces=is_json_with("protocol", "overall", "per_sequence"),
+            kind="an stcmot eval report",
+        )
 
     sequences = None
     if args.sequences:

@@ -177,11 +177,11 @@ def scalar(ints: bool = False):
 
 
 @st.composite
-def plausible(draw, key: str) -> str:
+def plausible(draw, key: str, strict: bool = False) -> str:
     """A value of the kind the key holds (so that the draw goes past the recipe checks and
-    reaches the code behind them), or, one time in three, anything from the pools."""
+    reaches the code behind them), or, unless ``strict``, one time in three anything."""
     default = RECIPE_VALUES.get(key)
-    if draw(st.integers(0, 2)) == 0 or isinstance(default, dict):
+    if isinstance(default, dict) or (not strict and draw(st.integers(0, 2)) == 0):
         return draw(scalar())
     if isinstance(default, bool):
         return draw(st.sampled_from(["true", "false"]))
@@ -212,14 +212,22 @@ def plugin_override(draw, *, cheap: bool) -> str:
 
 @st.composite
 def overrides(draw, *, cheap: bool) -> list[str]:
+    """Up to three overrides; half the draws are strict (values of the keys' own kinds, no
+    junk), so that valid combinations reach the work behind the checks."""
     out = []
+    strict = draw(st.booleans())
     for _ in range(draw(st.integers(0, 3))):
-        kind = draw(st.sampled_from(["key", "key", "key", "plugin", "plugin", "junk"]))
+        kinds = (
+            ["key", "key", "plugin"]
+            if strict
+            else ["key", "key", "key", "plugin", "plugin", "junk"]
+        )
+        kind = draw(st.sampled_from(kinds))
         if kind == "key":
             key = draw(st.sampled_from(RECIPE_KEYS))
             if cheap and key.startswith(("model.backbone", "trainer.devices", "trainer.num_nodes")):
                 continue
-            out.append(f"{key}={draw(plausible(key))}")
+            out.append(f"{key}={draw(plausible(key, strict))}")
         elif kind == "plugin":
             out.append(draw(plugin_override(cheap=cheap)))
         else:
@@ -241,16 +249,38 @@ def _options(verb: str) -> list:
     ]
 
 
+# the file an option wants, for strict draws (by the option's name)
+FITTING = {
+    "--gt": "data", "--results": "results", "--ckpt": "ckpt", "--checkpoint": "ckpt",
+    "--source": "data", "--detections": "det", "--recipe": "recipe", "--resume": "missing",
+    "--onnx": "missing", "--sequences": None, "--json": None, "--out": None,
+}  # fmt: skip
+
+
 @st.composite
 def option_values(draw, verb: str, world: dict) -> list[str]:
     argv = []
     actions = _options(verb)
     if not actions:
         return argv
+    strict = draw(st.booleans())
     for action in draw(st.lists(st.sampled_from(actions), max_size=3, unique_by=id)):
         flag = action.option_strings[-1]
         if action.nargs == 0:
             argv.append(flag)
+            continue
+        if strict:
+            wanted = FITTING.get(flag, "")
+            if action.choices:
+                argv += [flag, str(draw(st.sampled_from(list(action.choices))))]
+            elif action.type in (int, float):
+                argv += [flag, draw(st.sampled_from(["0", "1", "2"]))]
+            elif wanted:
+                argv += [flag, str(world[wanted])]
+            elif wanted is None:  # an output: a fresh path
+                argv += [flag, _out(world, f"opt{flag}")]
+            else:
+                argv += [flag, draw(scalar())]
             continue
         pool = ["path", "path", "scalar"] + (["choice", "choice"] if action.choices else [])
         how = draw(st.sampled_from(pool))
