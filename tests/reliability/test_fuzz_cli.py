@@ -308,7 +308,16 @@ def _report():
         Path(target).write_text("\n".join(lines) + "\n")
 
 
-def check(capsys, argv: list[str]) -> None:
+def _inputs(world) -> dict:
+    """Size and modification time of every input file a draw may point at."""
+    files = [world[k] for k in ("ckpt", "det", "recipe", "text", "empty")]
+    files += sorted(world["data"].rglob("*")) + sorted(world["results"].rglob("*"))
+    return {str(p): (p.stat().st_size, p.stat().st_mtime_ns) for p in files if p.is_file()}
+
+
+def check(capsys, argv: list[str], world=None) -> None:
+    """The property, and (with ``world``) that no input file was changed or removed."""
+    before = _inputs(world) if world is not None else None
     capsys.readouterr()
     try:
         code = main(argv)
@@ -317,6 +326,8 @@ def check(capsys, argv: list[str]) -> None:
     err = capsys.readouterr().err
     OUTCOMES[argv[0], code] += 1
     assert "Traceback" not in err, (argv, err[-3000:])
+    if before is not None:
+        assert _inputs(world) == before, (argv, "an input file was changed or removed")
     if code == 0:
         return
     if code == 1 and argv[0] == "list":  # like grep: a pattern that matches nothing
@@ -368,7 +379,7 @@ def _quiet(monkeypatch, tmp_path):
 # -- one test per verb -------------------------------------------------------------------------------
 def _fuzz_print_recipe(world, capsys, data):
     recipe = _recipe(data.draw(RECIPES), world)
-    check(capsys, ["print-recipe", recipe, *data.draw(overrides(cheap=False))])
+    check(capsys, ["print-recipe", recipe, *data.draw(overrides(cheap=False))], world)
 
 
 test_fuzz_print_recipe, test_fuzz_print_recipe_at_scale = fuzz(1.0)(_fuzz_print_recipe)
@@ -377,7 +388,7 @@ test_fuzz_print_recipe, test_fuzz_print_recipe_at_scale = fuzz(1.0)(_fuzz_print_
 def _fuzz_fit(world, capsys, data):
     argv = ["fit", "--recipe", _recipe(data.draw(RECIPES), world)]
     argv += [a for a in data.draw(option_values("fit", world)) if a not in ("--recipe", "-r")]
-    check(capsys, [*argv, *data.draw(overrides(cheap=True)), *_pin(world)])
+    check(capsys, [*argv, *data.draw(overrides(cheap=True)), *_pin(world)], world)
 
 
 test_fuzz_fit, test_fuzz_fit_at_scale = fuzz(0.4)(_fuzz_fit)
@@ -390,6 +401,7 @@ def _fuzz_validate_and_test(world, capsys, data):
     check(
         capsys,
         [*argv, *data.draw(overrides(cheap=True)), *_pin(world), f"data.test={world['data']}"],
+        world,
     )
 
 
@@ -417,7 +429,7 @@ def _fuzz_track(world, capsys, data):
     tracker_keys = [k for k in RECIPE_KEYS if k.startswith(("tracker.", "model.decode."))]
     extra = [f"{data.draw(st.sampled_from(tracker_keys))}={data.draw(scalar(ints=True))}"
              for _ in range(data.draw(st.integers(0, 2)))]  # fmt: skip
-    check(capsys, [*argv, "--out", _out(world, "track"), "--no-progress", *extra])
+    check(capsys, [*argv, "--out", _out(world, "track"), "--no-progress", *extra], world)
 
 
 test_fuzz_track, test_fuzz_track_at_scale = fuzz(1.0)(_fuzz_track)
@@ -427,7 +439,7 @@ def _fuzz_eval(world, capsys, data):
     base = data.draw(st.sampled_from([
         ["--gt", str(world["data"]), "--results", str(world["results"])], [],
     ]))  # fmt: skip
-    check(capsys, ["eval", *base, *data.draw(option_values("eval", world))])
+    check(capsys, ["eval", *base, *data.draw(option_values("eval", world))], world)
 
 
 test_fuzz_eval, test_fuzz_eval_at_scale = fuzz(1.0)(_fuzz_eval)
@@ -435,7 +447,7 @@ test_fuzz_eval, test_fuzz_eval_at_scale = fuzz(1.0)(_fuzz_eval)
 
 def _fuzz_export(world, capsys, data):
     argv = ["export", "--ckpt", str(world["ckpt"]), "--out", _out(world, "model.onnx")]
-    check(capsys, [*argv, *data.draw(option_values("export", world))])
+    check(capsys, [*argv, *data.draw(option_values("export", world))], world)
 
 
 test_fuzz_export, test_fuzz_export_at_scale = fuzz(0.1)(_fuzz_export)
@@ -452,7 +464,7 @@ def _fuzz_synth(world, capsys, data):
     if "--size" in argv:
         i = argv.index("--size")
         argv[i + 1] = data.draw(st.sampled_from(["64x64", "96x64", "1x1", "x", "64", argv[i + 1]]))
-    check(capsys, [*argv, "--out", _out(world, "synth")])
+    check(capsys, [*argv, "--out", _out(world, "synth")], world)
 
 
 test_fuzz_synth, test_fuzz_synth_at_scale = fuzz(1.0)(_fuzz_synth)
@@ -463,7 +475,7 @@ def _fuzz_the_small_verbs(world, capsys, data):
     positional = data.draw(st.lists(st.sampled_from(
         ["backbones", "trackers", "recipes", "nope", str(world["dir"]), str(world["missing"]),
          str(world["text"]), "*", "tiny*"]), max_size=2))  # fmt: skip
-    check(capsys, [verb, *positional, *data.draw(option_values(verb, world))])
+    check(capsys, [verb, *positional, *data.draw(option_values(verb, world))], world)
 
 
 test_fuzz_the_small_verbs, test_fuzz_the_small_verbs_at_scale = fuzz(1.0)(_fuzz_the_small_verbs)
