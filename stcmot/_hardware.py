@@ -53,7 +53,7 @@ def resolve_precision(trainer: Mapping[str, Any]) -> str:
     """
     import torch
 
-    value = trainer.get("precision", "32-true")
+    value = trainer.get("precision") or "32-true"  # null: Lightning's default
     gpu = _on_gpu(trainer.get("accelerator"))
     if str(value) == "auto":
         if gpu:

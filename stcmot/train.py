@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import os
+import shutil
 import sys
 from pathlib import Path
 from typing import Any
@@ -167,12 +168,11 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         callbacks.append(EMA(float(cfg.optim.ema_decay)))
     callbacks += list(extra_callbacks)
     trainer_cfg = _container(cfg)["trainer"]
+    said = None
     if "precision" in trainer_cfg:  # stcmot's "auto": the fast one on this machine
         chosen = resolve_precision(trainer_cfg)
         if trainer_cfg["precision"] == "auto":
-            from lightning.pytorch.utilities import rank_zero_info
-
-            rank_zero_info(f"trainer.precision auto: {chosen} on this machine")
+            said = f"trainer.precision auto: {chosen} on this machine"
         trainer_cfg["precision"] = chosen
     strategy = trainer_cfg.get("strategy")
     if isinstance(strategy, str) and strategy in UNUSED_PARAMETERS_STRATEGY:
@@ -192,7 +192,20 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         "enable_progress_bar": cb.progress_bar != "none",
         **overrides,
     }
-    return L.Trainer(**kwargs)
+    from lightning.fabric.utilities.exceptions import MisconfigurationException
+
+    try:
+        trainer = L.Trainer(**kwargs)
+    except (ValueError, TypeError, ImportError, MisconfigurationException) as exc:
+        # a combination of trainer.* values Lightning refuses (the types were checked), or an
+        # accelerator whose package is not installed (tpu without torch_xla)
+        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise StcmotError(f"Lightning refused these settings: {text}", field="trainer") from exc
+    if said:  # once the settings are accepted
+        from lightning.pytorch.utilities import rank_zero_info
+
+        rank_zero_info(said)
+    return trainer
 
 
 def fit(
@@ -296,8 +309,15 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
         from stcmot.checkpoints import read_model_file
 
         module.net.load_state_dict(read_model_file(init)[1], strict=False)
+    made_here = run_dir is None
     if run_dir is None:
         run_dir = start_run(cfg, "fit", name)
+    try:  # Lightning's own checks of the trainer settings, before anything is said or written
+        trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
+    except StcmotError:
+        if made_here:  # a refused fit leaves no run folder behind
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
     if os.environ.get("LOCAL_RANK", "0") == "0":
         print(
             f"stcmot: training in {run_dir} (config.yaml, checkpoints/, logs/)",
@@ -310,7 +330,6 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
         from stcmot.data.check import write_bad_frames
 
         write_bad_frames(run_dir / "bad_frames.txt", skipped)
-    trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
     try:

@@ -10,7 +10,7 @@ import pytest
 from stcmot.config import load_recipe
 from stcmot.errors import RecipeError
 
-from ._helpers import cli, nothing_left, user_error
+from ._helpers import cli, cli_subprocess, nothing_left, user_error
 
 BASE = "base: synthetic\nname: mine\ndata:\n  batch_size: 2\n"
 
@@ -214,3 +214,35 @@ def test_an_empty_or_folder_recipe_name_is_one_line(capsys, name):
     code, _, err = cli(capsys, "print-recipe", name)
     user_error(code, err, "recipe")
     assert "bundled" in err[0] or "bundled name" in err[0]
+
+
+SMALL_FIT = [
+    "data.synth=null", "data.val=null", "data.input_size=[64,96]", "data.batch_size=2",
+    "model.backbone={name: tiny}", "model.head_conv=16", "trainer.max_epochs=1",
+    "trainer.limit_train_batches=1", "callbacks.progress_bar=none",
+    "callbacks.checkpoint.monitor=null",
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "override, part",
+    [
+        ("trainer.strategy=nope", "invalid strategy name"),
+        ("trainer.accelerator=tpu", "torch_xla"),  # the package is not installed
+    ],
+)
+def test_settings_lightning_refuses_are_one_line_and_leave_no_run(
+    visdrone, tmp_path, capsys, override, part
+):
+    # found by the CLI fuzz: the types pass the recipe check, Lightning refuses the value
+    # (a fresh interpreter: Lightning's logger keeps the stderr of the first in-process test)
+    args = ["fit", "--recipe", "synthetic", f"data.train={visdrone}", *SMALL_FIT]
+    code, _, err = cli_subprocess(*args, f"run.root={tmp_path}/runs", override, cwd=tmp_path)
+    user_error(code, err, "trainer: Lightning refused these settings", part)
+    assert not list((tmp_path / "runs").rglob("config.yaml"))
+
+
+def test_trainer_precision_null_is_lightnings_default(visdrone, tmp_path, capsys):
+    args = ["fit", "--recipe", "synthetic", f"data.train={visdrone}", *SMALL_FIT]
+    code, _, err = cli(capsys, *args, f"run.root={tmp_path}/runs", "trainer.precision=null")
+    assert code == 0, err
