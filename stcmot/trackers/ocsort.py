@@ -94,11 +94,12 @@ def giou(dets: np.ndarray, boxes: np.ndarray) -> np.ndarray:
 ASSO_FUNCS = {"iou": iou, "giou": giou}
 
 
-def _max_assignment(value: np.ndarray, thresh: float) -> np.ndarray:
+def _max_assignment(value: np.ndarray, thresh: float, gate: np.ndarray | None = None) -> np.ndarray:
     """The official ``linear_assignment(-value)`` (every row or every column assigned, total
-    value largest), then only the pairs with ``value >= thresh``: (K, 2) ``(row, col)``."""
+    value largest), then only the pairs with ``gate >= thresh`` (``gate``: the IoU when the
+    value adds a direction term; default the value itself): (K, 2) ``(row, col)``."""
     r, c = linear_sum_assignment(-value)
-    keep = value[r, c] >= thresh
+    keep = (value if gate is None else gate)[r, c] >= thresh
     return np.stack([r[keep], c[keep]], axis=1).astype(np.int64)
 
 
@@ -366,7 +367,9 @@ class OCSort(Tracker):
             above = iou_dt > thr
             if above.any() and above.sum(1).max() == 1 and above.sum(0).max() == 1:
                 return np.argwhere(above)
-            return _max_assignment(iou_dt + self._direction_cost(pool, det_hi, prev), thr)
+            # the direction term steers the assignment; the gate is the IoU alone (official)
+            value = iou_dt + self._direction_cost(pool, det_hi, prev)
+            return _max_assignment(value, thr, gate=iou_dt)
         # a large frame: the overlapping pairs only (the other pairs count as value 0)
         r, c, v = PairwiseIoU(det_hi[:, :4], trk_boxes).overlaps()
         above = v > thr

@@ -27,7 +27,10 @@ from stcmot.trackers.cmc import warp_xywh_states
 from stcmot.trackers.kalman import XYWHKalmanFilter, xywh_to_xyxy, xyxy_to_xywh
 
 # rows / distinct ids of the official outputs (the golden README's table)
-GOLDEN_ROWS = {"M0402": (8310, 136), "M0207": (901, 62), "M0301": (1318, 80), "M0101": (4429, 73)}
+GOLDEN_ROWS = {
+    "M0402": (8310, 136), "M0207": (901, 62), "M0301": (1318, 80), "M0101": (4429, 73),
+    "M0603": (37221, 302), "M1005": (9051, 156),  # added later (the README of the folder)
+}  # fmt: skip
 
 
 @pytest.fixture(scope="module")

@@ -2,7 +2,7 @@
 parts (ORU, OCM, OCR) and the BYTE stage on small hand-made streams.
 
 Golden rows: noahcao/OC_SORT@8462e7e (``trackers/ocsort_tracker``) run on seeded noisy
-detections of four UAVDT training sequences, ``OCSort(det_thresh=0.6, max_age=30, min_hits=3,
+detections of six UAVDT training sequences, ``OCSort(det_thresh=0.6, max_age=30, min_hits=3,
 iou_threshold=0.3, delta_t=3, asso_func="iou", inertia=0.2, use_byte=False/True)``, stepped
 once per frame with float64 ``x1, y1, x2, y2, score`` rows; the call and the output
 conventions are in the README of the golden folder (``STCMOT_TRACKERS_GOLDEN``, default
@@ -26,7 +26,12 @@ from stcmot.trackers.ocsort import giou
 
 REPO = Path(__file__).resolve().parents[2]
 # frames stepped per sequence: 1 .. the last frame of <seq>_gt.txt (the golden README's table)
-FRAMES = {"M0402": 410, "M0207": 571, "M0301": 325, "M0101": 407}
+FRAMES = {
+    "M0402": 410, "M0207": 571, "M0301": 325, "M0101": 407,
+    # added later: the two streams of a 26-sequence sweep that exercise the first stage's gate
+    # (a pair the direction term lifts above iou_threshold while its IoU is below it)
+    "M0603": 2035, "M1005": 537,
+}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -256,3 +261,20 @@ def test_recipe_section_and_validation_tracking():
     assert type(tracker).__name__ == "OCSort" and tracker.use_byte and tracker.delta_t == 2
     with pytest.raises(StcmotError, match="did you mean 'inertia'"):
         load_recipe("synthetic", ["tracker.name=ocsort", "tracker.inertial=0.3"], plugins=None)
+
+
+def test_the_first_stage_gates_on_iou_alone_not_on_the_direction_bonus():
+    """Official ``associate``: the assignment maximises IoU + the direction term, but a pair is
+    kept only if its IoU alone reaches iou_threshold. A detection ahead of the prediction along
+    the track's own direction (IoU 0.25, direction bonus 0.09: 0.34 in total) is not the track:
+    it starts a new one (what M0603 frame 1124 and M1005 frames 42 and 86 exercise)."""
+    tracker = build("ocsort", min_hits=1)
+    ids = []
+    for f in range(6):  # a 20 x 20 box moving right by 2 px per frame
+        x = 10.0 + 2 * f
+        ids.append(tracker.update(np.array([[x, 10, x + 20, 30, 0.9, 0]])).ids.tolist())
+    assert ids[-1] == ids[1] == [1]
+    x = 10.0 + 2 * 6 + 12  # 12 px past the prediction: IoU (20 - 12) / (20 + 12) = 0.25
+    out = tracker.update(np.array([[x, 10, x + 20, 30, 0.9, 0]]))
+    assert 1 not in out.ids.tolist()  # not matched (the old gate on IoU + bonus matched it)
+    assert tracker._pools[0]["track_id"].tolist() == [1, 2]  # a new track for the detection
