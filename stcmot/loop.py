@@ -40,6 +40,8 @@ class SequenceResult:
     seconds: float
     embeddings: np.ndarray | None = None  # (N, D) when the model gave them
     skipped: tuple[int, ...] = ()  # bad frames stepped without detections (--bad-frames skip)
+    num_detections: int = 0  # what the model (or the detection file) gave, over all frames
+    best_score: float = 0.0  # the highest detection score of the sequence
 
     def as_results(self, format: str = "visdrone"):
         """The rows as the ``<seq>.txt`` file of ``format`` holds them (boxes rounded as
@@ -80,6 +82,7 @@ def track_source(
     f = 0
     last = None  # the last good image
     emb_dim = None  # the model's embedding size, for the empty detections of a bad frame
+    n_dets, best = 0, 0.0
     # every frame 1..num_frames; a video until its decoder stops (its count is an estimate)
     while frame_iter is not None or f < src.num_frames:
         image = None
@@ -109,6 +112,9 @@ def track_source(
             dets = Detections.from_array(src.detections.get(f, np.zeros((0, 6))))
         if dets.embeddings is not None:
             emb_dim = dets.embeddings.shape[1]
+        if len(dets):
+            n_dets += len(dets)
+            best = max(best, float(np.nanmax(dets.scores, initial=0.0)))
         tracks = tracker.update(dets, image)
         if len(tracks):
             a = tracks.as_array()  # (M, 8) x1,y1,x2,y2,id,score,class,det_index
@@ -144,7 +150,31 @@ def track_source(
         seconds,
         np.concatenate(embs) if embs else None,
         tuple(skipped),
+        n_dets,
+        best,
     )
+
+
+def no_tracks_reason(res: SequenceResult, *, with_model: bool) -> str | None:
+    """Why a sequence got no tracks, when it got none (else None): the detector gave nothing,
+    or the tracker kept what it gave out."""
+    if len(res.ids) or not res.num_frames:
+        return None
+    if res.num_detections == 0:
+        if not with_model:
+            return "0 tracks: the detection file has no rows for this sequence"
+        return (
+            "0 tracks because the model detected nothing above model.decode.score_threshold in "
+            f"{res.num_frames} frames: a checkpoint of a short or failed fit? (a short fit "
+            "detects nothing yet; see docs/troubleshooting.md, 'A fit that does not learn')"
+        )
+    weak = (
+        f"0 tracks from {res.num_detections} detections (best score {res.best_score:.2f}): "
+        "too weak for the tracker to start a track (its thresholds: tracker.*)"
+    )
+    if not with_model:
+        return weak
+    return f"{weak}; a checkpoint of a short fit scores this low (train longer)"
 
 
 def _video_frames(src: Source, skipped: set[int]):
@@ -319,5 +349,8 @@ def run_tracking(
                 f"{fps:.1f} frames/s{how} -> {target}",
                 file=sys.stderr,
             )
+            why = no_tracks_reason(res, with_model=net is not None)
+            if why:
+                print(f"stcmot: note: {src.name}: {why}", file=sys.stderr)
         done.append(res)
     return done

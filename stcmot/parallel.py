@@ -120,11 +120,12 @@ def _worker_init(job: Job, threads: int, devices: list[str], counter, frames_don
     )
 
 
-def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str]:
-    """Track one sequence into ``folder``; returns (name, frames, tracks, seconds, what ran)."""
+def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str, str | None]:
+    """Track one sequence into ``folder``; returns (name, frames, tracks, seconds, what ran,
+    why there are no tracks when there are none)."""
     import numpy as np
 
-    from stcmot.loop import run_tracking
+    from stcmot.loop import no_tracks_reason, run_tracking
 
     job: Job = _STATE["job"]
     done = _STATE["frames_done"]
@@ -150,7 +151,8 @@ def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str]:
     if res.skipped:
         n = len(res.skipped)
         how = f"{how}, {n} bad frame{'s' if n != 1 else ''} skipped"
-    return name, res.num_frames, len(np.unique(res.ids)), res.seconds, how
+    why = no_tracks_reason(res, with_model=net is not None)
+    return name, res.num_frames, len(np.unique(res.ids)), res.seconds, how, why
 
 
 def _cuda_devices(job: Job) -> list[str]:
@@ -196,13 +198,15 @@ def track_in_workers(
             futures = [pool.submit(_worker_track, n, str(folder)) for n in order]
             try:
                 for fut in as_completed(futures):
-                    name, frames, tracks, seconds, how = fut.result()
+                    name, frames, tracks, seconds, how, why = fut.result()
                     fps = frames / seconds if seconds > 0 else float("inf")
                     _print(
                         bar,
                         f"{name}: {frames} frames, {tracks} tracks, {fps:.1f} frames/s{how} "
                         f"-> {folder / (name + '.txt')}",
                     )
+                    if why:
+                        _print(bar, f"stcmot: note: {name}: {why}")
             except BaseException:
                 for f in futures:
                     f.cancel()

@@ -37,3 +37,19 @@ def test_export_replaces_an_export_never_a_checkpoint(tiny_ckpt, tmp_path, capsy
         for _ in range(2):
             code, _, err = cli(capsys, "export", "--ckpt", tiny_ckpt, "--out", tmp_path / name)
             assert code == 0, err
+
+
+def test_zero_tracks_say_why(visdrone, tiny_ckpt, tmp_path, capsys):
+    """An untrained checkpoint tracks nothing: the run says whether the model detected nothing
+    or detected too weakly for the tracker, instead of an unexplained "0 tracks"."""
+    base = ["track", "--ckpt", tiny_ckpt, "--source", visdrone, "--no-progress"]
+    code, _, err = cli(capsys, *base, "--out", tmp_path / "a", "model.decode.score_threshold=0.99")
+    assert code == 0, err
+    assert any(
+        line.startswith(f"stcmot: note: {SEQ}: 0 tracks because the model detected nothing")
+        for line in err
+    ), err
+    code, _, err = cli(capsys, *base, "--out", tmp_path / "b", "model.decode.score_threshold=0.01")
+    assert code == 0, err
+    note = [line for line in err if line.startswith(f"stcmot: note: {SEQ}: 0 tracks from ")]
+    assert note and "too weak for the tracker" in note[0] and "train longer" in note[0], err
