@@ -218,6 +218,23 @@ class ValidationTracking(L.Callback):
         )
 
 
+class ValidateLastEpoch(L.Callback):
+    """Validate after the last epoch of every fit, however short.
+
+    A recipe that validates every n epochs (``trainer.check_val_every_n_epoch``) would end a
+    run of fewer epochs, or of a number that n does not divide, without a validation: no
+    validation line, no best checkpoint, no :class:`LearningCheck` verdict. This turns the
+    last epoch into a validated one; the other epochs keep the recipe's rhythm.
+    """
+
+    def on_train_epoch_start(self, trainer, pl_module) -> None:
+        every, last = trainer.check_val_every_n_epoch, trainer.max_epochs
+        if not every or last is None or last < 1:  # every step-based or endless run: as set
+            return
+        if trainer.current_epoch == last - 1 and last % every:
+            trainer.check_val_every_n_epoch = 1
+
+
 class ValidationSummary(L.Callback):
     """One line on stderr after each validation: the detection scores and, when the
     sequences were tracked, MOTA / IDF1 (the same numbers as ``metrics.csv``).

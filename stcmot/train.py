@@ -108,6 +108,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         AtomicCheckpointIO,
         LearningCheck,
         SaveLast,
+        ValidateLastEpoch,
         ValidationSummary,
     )
 
@@ -162,6 +163,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
     callbacks.append(ValidationSummary())  # one line per validation on stderr
     if fitting:  # one warning line when the network is not learning to detect
         callbacks.append(LearningCheck())
+        callbacks.append(ValidateLastEpoch())  # however short the run
     if fitting and cfg.optim.get("ema_decay"):
         # after the tracking callback: its validation tracking runs with the averaged weights,
         # which this one swaps out again at the end of the validation epoch

@@ -75,3 +75,20 @@ def test_a_missing_data_set_says_how_to_point_at_it(tmp_path):
     assert "VisDrone2019-MOT-train" in lines[0] and "data.train=" in lines[0]
     assert "$STCMOT_DATA" in lines[0]
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_short_fit_still_validates_at_its_end(tmp_path):
+    """A one-epoch fit of a recipe that validates every 4 epochs: one validation line after
+    the last epoch, and the best checkpoint the README promises."""
+    short = [t for t in TINY if not t.startswith(("trainer.max_epochs", "trainer.check_val"))]
+    out = _stcmot(
+        tmp_path, "fit", "--recipe", "synthetic", *short, "trainer.max_epochs=1",
+        "callbacks.progress_bar=none", f"run.root={tmp_path}/runs",
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    lines = [line for line in out.stderr.splitlines() if " validation: " in line]
+    assert len(lines) == 1 and lines[0].startswith("stcmot: epoch 0 validation: "), out.stderr
+    ckpts = sorted(
+        p.name for p in (tmp_path / "runs" / "fit" / "synthetic" / "checkpoints").iterdir()
+    )
+    assert "last.ckpt" in ckpts and len(ckpts) == 2, ckpts  # the best one beside last.ckpt
