@@ -2,7 +2,9 @@
 
 Lightning and torch print a few lines on every run that say nothing a stcmot user can act on:
 Lightning's advertisement of its cloud logger, the model summary's note that it cannot size a
-bf16 model, and torch's deprecation of ``LeafSpec`` that Lightning itself still triggers.
+bf16 model, torch's deprecation of ``LeafSpec`` that Lightning itself still triggers, the
+logging-interval note of a short run and the empty-validation note of a fit without a
+validation split.
 :func:`quiet` filters exactly those (by message), once per process.
 """
 
@@ -35,5 +37,12 @@ def quiet() -> None:
         message=r"Precision .* is not supported by the model summary",
         category=UserWarning,
     )
+    # a short run (fewer batches than log_every_n_steps: the epoch's mean is logged anyway)
+    # and a fit without a validation split (its empty validation loader list)
+    for message in (
+        r"The number of training batches \(\d+\) is smaller than the logging interval",
+        r"Total length of `.*` across ranks is zero",
+    ):
+        warnings.filterwarnings("ignore", message=message)
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):
         logging.getLogger(name).addFilter(_DropTips())
