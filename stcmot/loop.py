@@ -217,10 +217,16 @@ def _tick(bar, on_frame) -> None:
         on_frame()
 
 
+# the fewest tracked boxes (of two identities or more) whose nearest-neighbour accuracy is
+# printed as a number
+MIN_SEPARATION_BOXES = 20
+
+
 def _plot_embeddings(src: Source, res: SequenceResult, path: Path) -> float | None:
     """The embedding picture of a tracked sequence: coloured by ground-truth identity (each
     tracked box's matched GT id) with the nearest-neighbour GT-identity accuracy when the
-    source has ground truth, else by track id. Returns the accuracy (None without GT)."""
+    source has ground truth, else by track id. Returns the accuracy (None without GT or with
+    fewer than :data:`MIN_SEPARATION_BOXES` boxes of two identities: then the picture says so)."""
     from stcmot.render import embedding_plot, matched_gt_ids, nearest_neighbour_accuracy
 
     ann = src.annotations
@@ -233,7 +239,16 @@ def _plot_embeddings(src: Source, res: SequenceResult, path: Path) -> float | No
     )
     acc, n = nearest_neighbour_accuracy(res.embeddings, gt_ids)
     k = len(np.unique(gt_ids[gt_ids >= 0]))
-    note = f"nearest-neighbour GT-identity accuracy {100 * acc:.1f} % ({n} boxes, {k} identities)"
+    if n < MIN_SEPARATION_BOXES or k < 2:  # a share of 3 boxes says nothing: say so instead
+        acc = None
+        note = (
+            f"too few to measure how embeddings separate identities ({n} boxes, {k} "
+            f"identities; needs {MIN_SEPARATION_BOXES} boxes of 2 or more)"
+        )
+    else:
+        note = (
+            f"nearest-neighbour GT-identity accuracy {100 * acc:.1f} % ({n} boxes, {k} identities)"
+        )
     embedding_plot(res.embeddings, gt_ids, path, label="ground-truth id", note=note)
     print(f"{src.name}: embeddings: {note} -> {path}", file=sys.stderr)
     return acc

@@ -350,15 +350,42 @@ def training_curves(
         (axes[1, 0], score_keys, "epoch", "validation detection (0..1)"),
         (axes[1, 1], track_keys, "epoch", "validation tracking (%)"),
     ]
+    validated = bool(loss_keys or score_keys)
     for ax, keys, by, title in panels:
+        drawn = 0
         for k in keys:
             pts = series(k, by)
             if len(pts):
                 ax.plot(pts[:, 0], pts[:, 1], marker="." if by == "epoch" else None, label=k)
+                drawn += 1
         ax.set_title(title)
         ax.set_xlabel(by)
-        if keys:
-            ax.legend(fontsize=7)
+        if drawn:  # where the lines leave room, half transparent over them otherwise
+            ax.legend(fontsize=7, loc="best", framealpha=0.6)
+            if title.startswith("validation detection"):  # scores in [0, 1]
+                ax.set_ylim(-0.02, 1.02)
+            if by == "epoch":  # whole epochs, a lone one in the middle
+                from matplotlib.ticker import MaxNLocator
+
+                lo, hi = ax.get_xlim()
+                if hi - lo < 2:
+                    mid = round((lo + hi) / 2)
+                    ax.set_xlim(mid - 1, mid + 1)
+                    ax.set_xticks([mid - 1, mid, mid + 1])
+                else:
+                    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        else:  # an empty panel says why
+            why = (
+                "not tracked during validation (eval.track_every_n_epochs)"
+                if title.startswith("validation tracking") and validated
+                else "no validation in this run (no data.val, or it ended before one)"
+                if title.startswith("validation")
+                else "nothing logged: fewer steps than trainer.log_every_n_steps"
+            )
+            ax.text(0.5, 0.5, why, ha="center", va="center", fontsize=8, color="0.4",
+                    wrap=True, transform=ax.transAxes)  # fmt: skip
+            ax.set_xticks([])
+            ax.set_yticks([])
     fig.suptitle(f"{run.name}: training curves")
     fig.tight_layout()
     out = Path(path) if path is not None else run / "curves.png"

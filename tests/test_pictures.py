@@ -82,26 +82,34 @@ def test_track_video_colours_by_ground_truth_and_says_the_separation(tmp_path, c
     from stcmot.loop import SequenceResult, _plot_embeddings
 
     rng = np.random.default_rng(1)
-    frames = np.repeat(np.arange(1, 6), 2)  # two objects over five frames
-    gt_boxes = np.tile([[10, 10, 20, 20], [60, 30, 20, 20]], (5, 1)).astype(np.float32)
+    frames = np.repeat(np.arange(1, 11), 2)  # two objects over ten frames
+    gt_boxes = np.tile([[10, 10, 20, 20], [60, 30, 20, 20]], (10, 1)).astype(np.float32)
     ann = Annotations.from_arrays(
-        frame=frames, track_id=np.tile([4, 8], 5), boxes=gt_boxes, category=np.ones(10, np.int64)
+        frame=frames, track_id=np.tile([4, 8], 10), boxes=gt_boxes, category=np.ones(20, np.int64)
     )
     # each identity's embeddings near its own direction; the tracker's ids say nothing
-    emb = np.where(np.tile([[1], [0]], (5, 1)), [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
+    emb = np.where(np.tile([[1], [0]], (10, 1)), [1.0, 0.0, 0.0], [0.0, 1.0, 0.0])
     emb = emb + rng.normal(0, 0.05, emb.shape)
     res = SequenceResult(
-        "seq", frames, np.arange(10), gt_boxes + 1, np.ones(10), np.ones(10), 5, 0.1, emb
+        "seq", frames, np.arange(20), gt_boxes + 1, np.ones(20), np.ones(20), 10, 0.1, emb
     )
     path = tmp_path / "seq_embeddings.png"
-    acc = _plot_embeddings(Source("seq", 5, annotations=ann), res, path)
+    acc = _plot_embeddings(Source("seq", 10, annotations=ann), res, path)
     assert acc == 1.0
-    assert "nearest-neighbour GT-identity accuracy 100.0 % (10 boxes, 2 identities)" in (
+    assert "nearest-neighbour GT-identity accuracy 100.0 % (20 boxes, 2 identities)" in (
         capsys.readouterr().err
     )
     img = cv2.imread(str(path))
     for c in id_colors(np.array([4, 8])):  # the two GT identities' colours are drawn
         assert int((np.abs(img.astype(int) - c.astype(int)).sum(-1) < 10).sum()) > 10
+
+    # a short run's handful of boxes: no number, the picture and the line say why
+    few = SequenceResult("seq", frames[:3], np.arange(3), gt_boxes[:3] + 1, np.ones(3),
+                         np.ones(3), 2, 0.1, emb[:3])  # fmt: skip
+    assert _plot_embeddings(Source("seq", 2, annotations=ann), few, tmp_path / "few.png") is None
+    err = capsys.readouterr().err
+    assert "too few to measure how embeddings separate identities (2 boxes, 2 identities" in err
+    assert "accuracy" not in err
 
 
 def test_the_curves_verb(tmp_path):
