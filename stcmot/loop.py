@@ -169,7 +169,8 @@ def no_tracks_reason(res: SequenceResult, *, with_model: bool) -> str | None:
             "detects nothing yet; see docs/troubleshooting.md, 'A fit that does not learn')"
         )
     weak = (
-        f"0 tracks from {res.num_detections} detections (best score {res.best_score:.2f}): "
+        f"0 tracks from {res.num_detections} detection{'s' if res.num_detections != 1 else ''} "
+        f"(best score {res.best_score:.2f}): "
         "too weak for the tracker to start a track (its thresholds: tracker.*)"
     )
     if not with_model:
