@@ -71,18 +71,7 @@ def track_and_evaluate(
         mine = [s for s in seqs if s.name in names]
     tracker = build_tracker(tracker_spec)
     results = {}
-    sources = [
-        Source(
-            seq.name,
-            seq.num_frames,
-            seq.read_frame,
-            path=Path(gt_root),
-            bad_frames=bad_frames,
-            frame_paths=seq.frame_paths,
-            image_size=seq.image_size,
-        )
-        for seq in mine
-    ]
+    sources = [Source.from_sequence(seq, gt_root, bad_frames=bad_frames) for seq in mine]
     if bad_frames == "skip":
         from stcmot.data.sources import check_sources
 

@@ -689,17 +689,20 @@ def check_image_file(
     if not path.is_file():
         return "image file is missing"
     try:
-        found = read_image_size(path)
+        with open(path, "rb") as fh:  # one open: the header's size, then the file's end
+            found = _header_size(fh)
+            fh.seek(0)
+            head = fh.read(8)
+            end = fh.seek(0, os.SEEK_END)
+            fh.seek(max(0, end - _TAIL_BYTES))
+            tail = fh.read()
+        if found is None:  # empty, a JPEG cut in its header, another format: its own message
+            found = read_image_size(path)
         if size is not None and tuple(found) != tuple(size):
             return (
                 f"frame is {found[0]}x{found[1]} but the sequence's first frame is "
                 f"{size[0]}x{size[1]}"
             )
-        with open(path, "rb") as fh:
-            head = fh.read(8)
-            end = fh.seek(0, os.SEEK_END)
-            fh.seek(max(0, end - _TAIL_BYTES))
-            tail = fh.read()
         if head.startswith(_JPEG_SOI) and b"\xff\xd9" not in tail:
             # metadata longer than the tail window after the marker: look at the whole file
             if end <= _TAIL_BYTES or _jpeg_truncated(path.read_bytes()):

@@ -69,6 +69,21 @@ class Source:
     frame_paths: tuple[Path, ...] = ()
     image_size: tuple[int, int] | None = None
 
+    @classmethod
+    def from_sequence(cls, seq, path: Path, *, bad_frames: str = "error") -> Source:
+        """A data set's :class:`~stcmot.data.sequence.Sequence` (its frames, ground truth and
+        frame files for the check) as a source of the data set root ``path``."""
+        return cls(
+            seq.name,
+            seq.num_frames,
+            seq.read_frame,
+            path=Path(path),
+            annotations=seq.annotations,
+            bad_frames=bad_frames,
+            frame_paths=seq.frame_paths,
+            image_size=seq.image_size,
+        )
+
 
 def _natural_key(path: Path) -> list:
     """``frame2.jpg`` before ``frame10.jpg``: digit runs compare as numbers."""
@@ -228,20 +243,10 @@ def _model_sources(source: str | os.PathLike, bad_frames: str) -> list[Source]:
         return [image_folder_source(path, bad_frames=bad_frames)]
     from stcmot.data import load_sequences
 
-    sources = []
-    for seq in load_sequences(path, bad_frames=bad_frames):
-        src = Source(
-            seq.name,
-            seq.num_frames,
-            seq.read_frame,
-            path=path,
-            annotations=seq.annotations,
-            bad_frames=bad_frames,
-            frame_paths=seq.frame_paths,
-            image_size=seq.image_size,
-        )
-        sources.append(src)
-    return sources
+    return [
+        Source.from_sequence(seq, path, bad_frames=bad_frames)
+        for seq in load_sequences(path, bad_frames=bad_frames)
+    ]
 
 
 # detections more than this many frames after the previous detected frame are a mistake

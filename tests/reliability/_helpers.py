@@ -9,6 +9,21 @@ from pathlib import Path
 
 from stcmot.cli import main
 
+# a fit of a tiny network on a few frames: one epoch of two steps (append data roots, run.root)
+TINY_FIT = [
+    "data.input_size=[64,96]",
+    "data.batch_size=2",
+    "data.num_workers=0",
+    "data.max_objects=64",
+    "model.backbone={name: tiny}",
+    "model.head_conv=16",
+    "trainer.max_epochs=1",
+    "trainer.limit_train_batches=2",
+    "trainer.limit_val_batches=1",
+    "callbacks.progress_bar=none",
+    "callbacks.checkpoint.monitor=null",
+]
+
 
 def cli(capsys, *argv) -> tuple[int, str, list[str]]:
     """``stcmot.cli.main(argv)``: exit code, stdout, stderr lines."""

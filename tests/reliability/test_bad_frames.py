@@ -19,25 +19,10 @@ from stcmot.errors import DataError, DataWarning
 from stcmot.loop import build_tracker, track_source
 from stcmot.synth import SynthConfig, synthesize
 
-from ._helpers import cli, nothing_left, user_error
+from ._helpers import TINY_FIT, cli, nothing_left, user_error
 from .conftest import SEQ
 
-FIT = [
-    "--recipe",
-    "synthetic",
-    "data.synth=null",
-    "data.input_size=[64,96]",
-    "data.batch_size=2",
-    "data.num_workers=0",
-    "data.max_objects=64",
-    "model.backbone={name: tiny}",
-    "model.head_conv=16",
-    "trainer.max_epochs=1",
-    "trainer.limit_train_batches=3",
-    "trainer.limit_val_batches=1",
-    "callbacks.progress_bar=none",
-    "callbacks.checkpoint.monitor=null",
-]
+FIT = ["--recipe", "synthetic", "data.synth=null", *TINY_FIT]
 
 
 def _frame(root, f: int, seq: str = SEQ):

@@ -8,21 +8,7 @@ import json
 
 from stcmot.synth import SynthConfig, synthesize
 
-from ._helpers import cli, nothing_left, user_error
-
-SMALL = [
-    "data.input_size=[64,96]",
-    "data.batch_size=2",
-    "data.num_workers=0",
-    "data.max_objects=64",
-    "model.backbone={name: tiny}",
-    "model.head_conv=16",
-    "trainer.max_epochs=1",
-    "trainer.limit_train_batches=2",
-    "trainer.limit_val_batches=1",
-    "callbacks.progress_bar=none",
-    "callbacks.checkpoint.monitor=null",
-]
+from ._helpers import TINY_FIT, cli, nothing_left, user_error
 
 
 def _tree(root):
@@ -35,7 +21,7 @@ def test_a_missing_root_from_the_command_line_is_not_filled(tmp_path, capsys):
     typo = tmp_path / "my-visdrnoe"
     code, _, err = cli(
         capsys, "fit", "--recipe", "synthetic", f"data.train={typo}", f"data.val={tmp_path}/v",
-        f"run.root={tmp_path}/runs", *SMALL,
+        f"run.root={tmp_path}/runs", *TINY_FIT,
     )  # fmt: skip
     user_error(code, err, f"{typo}: data.train: does not exist", "data.synth=null")
     assert not typo.exists()
@@ -50,7 +36,7 @@ def test_the_users_visdrone_copy_named_synth_is_never_rewritten(tmp_path, capsys
     before = _tree(own)
     code, _, err = cli(
         capsys, "fit", "--recipe", "synthetic", f"data.train={own}", f"data.val={own}",
-        f"run.root={tmp_path}/runs", *SMALL,
+        f"run.root={tmp_path}/runs", *TINY_FIT,
     )  # fmt: skip
     user_error(code, err, f"{own}: data.train: holds files stcmot synth did not write")
     code, _, err = cli(capsys, "synth", "--out", own, "--overwrite")
@@ -59,7 +45,7 @@ def test_the_users_visdrone_copy_named_synth_is_never_rewritten(tmp_path, capsys
     # what the message says works: train on the data that is there
     code, _, err = cli(
         capsys, "fit", "--recipe", "synthetic", f"data.train={own}", f"data.val={own}",
-        "data.synth=null", f"run.root={tmp_path}/runs", *SMALL,
+        "data.synth=null", f"run.root={tmp_path}/runs", *TINY_FIT,
     )  # fmt: skip
     assert code == 0, err
     assert _tree(own) == before
@@ -70,7 +56,7 @@ def test_asking_on_the_command_line_writes_there(tmp_path, capsys):
     code, _, err = cli(
         capsys, "fit", "--recipe", "synthetic", f"data.train={root}", "data.val=null",
         "data.synth={sequences: 1, frames: 4, size: [160, 96], seed: 2}",
-        f"run.root={tmp_path}/runs", *SMALL,
+        f"run.root={tmp_path}/runs", *TINY_FIT,
     )  # fmt: skip
     assert code == 0, err
     marker = json.loads((root / "synth.json").read_text())

@@ -10,7 +10,7 @@ import pytest
 from stcmot.config import load_recipe
 from stcmot.errors import RecipeError
 
-from ._helpers import cli, cli_subprocess, nothing_left, user_error
+from ._helpers import TINY_FIT, cli, cli_subprocess, nothing_left, user_error
 
 BASE = "base: synthetic\nname: mine\ndata:\n  batch_size: 2\n"
 
@@ -216,12 +216,7 @@ def test_an_empty_or_folder_recipe_name_is_one_line(capsys, name):
     assert "bundled" in err[0] or "bundled name" in err[0]
 
 
-SMALL_FIT = [
-    "data.synth=null", "data.val=null", "data.input_size=[64,96]", "data.batch_size=2",
-    "model.backbone={name: tiny}", "model.head_conv=16", "trainer.max_epochs=1",
-    "trainer.limit_train_batches=1", "callbacks.progress_bar=none",
-    "callbacks.checkpoint.monitor=null",
-]  # fmt: skip
+SMALL_FIT = ["data.synth=null", "data.val=null", *TINY_FIT]
 
 
 @pytest.mark.parametrize(
