@@ -7,6 +7,7 @@ Usage::
     python benchmarks/synthetic.py --run runs/fit/synthetic   # test an existing run only
     python benchmarks/synthetic.py -- trainer.max_epochs=2    # recipe overrides after --
     python benchmarks/synthetic.py --run R --test 77:2x60 --track tracker.track_thresh=0.3
+    python benchmarks/synthetic.py --write-demo     # retrain and replace the bundled demo model
 
 Steps (each a real `stcmot` command, printed before it runs):
 
@@ -19,6 +20,11 @@ Steps (each a real `stcmot` command, printed before it runs):
 3. `stcmot track` of the test set with the run's `last.ckpt` and the recipe's tracker
    (``--track`` overrides, e.g. ``tracker.track_thresh=0.3``);
 4. `stcmot eval --protocol visdrone` (Task 4b: pedestrian, car, van, truck, bus).
+
+With ``--write-demo`` the run's ``last.ckpt`` becomes the model shipped with stcmot
+(``stcmot/assets/demo.safetensors``, ``--ckpt demo``): fp16 weights (half the size; loading
+casts them back to fp32), the data paths of its recipe made relative, and this table's scores
+in its header (``notes``). The test sets are then tracked with that file, as a user would.
 
 Prints one table: fit wall time, the last validation numbers logged during fit, and the unseen
 test MOTA / IDF1 / precision / recall / identity switches, with the goals of the issue (at most
@@ -113,6 +119,28 @@ def _test(tmp: Path, ckpt: Path, synth: dict, test_set, track: list[str]) -> dic
     return json.loads(report.read_text())["overall"]
 
 
+ROOT = Path(__file__).resolve().parents[1]
+DEMO = ROOT / "stcmot" / "assets" / "demo.safetensors"
+HALF = "float16"
+
+
+def write_model_safetensors(net, path: Path, *, dtype: str, notes: dict | None = None) -> Path:
+    import torch
+
+    from stcmot.export import write_model_safetensors as write
+
+    return write(net, path, dtype=getattr(torch, dtype), notes=notes)
+
+
+def _portable_recipe(net) -> None:
+    """The data paths of a shipped model's recipe, relative (where the README's commands put
+    the synthetic data), not the folders of the machine that trained it."""
+    data = net.recipe["data"]
+    for split in ("train", "val", "test"):
+        if isinstance(data.get(split), str):
+            data[split] = f"data/synthetic/{Path(data[split]).name}"
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--run", type=Path, help="an existing fit run folder (skip training)")
@@ -126,6 +154,13 @@ def main() -> int:
     )
     parser.add_argument(
         "--track", action="append", default=[], help="a `stcmot track` override (repeatable)"
+    )
+    parser.add_argument(
+        "--write-demo",
+        nargs="?",
+        type=Path,
+        const=DEMO,
+        help=f"write the run's model as the bundled demo model (default {DEMO.relative_to(ROOT)})",
     )
     parser.add_argument("overrides", nargs="*", help="recipe overrides for the fit (after --)")
     args = parser.parse_args()
@@ -162,7 +197,12 @@ def main() -> int:
 
     tests = args.test or [(77, 2, 60), (78, 8, 30)]
     with tempfile.TemporaryDirectory(prefix="stcmot-synth-test-") as tmp:
-        scores = [_test(Path(tmp), ckpt, synth, t, args.track) for t in tests]
+        model, net = ckpt, None
+        if args.write_demo:  # the test sets are tracked with the file that will be shipped
+            net = stcmot.load_model(ckpt, device="cpu")
+            _portable_recipe(net)
+            model = write_model_safetensors(net, Path(tmp) / "demo.safetensors", dtype=HALF)
+        scores = [_test(Path(tmp), model, synth, t, args.track) for t in tests]
 
     val = last_validation(run)
 
@@ -203,6 +243,26 @@ def main() -> int:
     print(f"|{'-' * 46}|{'-' * 20}|------|")
     for label, value, goal in rows:
         print(f"| {label:<44} | {value:<18} | {goal} |")
+    if args.write_demo:
+        import subprocess as sp
+
+        commit = sp.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
+        ).stdout.strip()
+        notes = {
+            "trained": f"stcmot fit --recipe synthetic ({precision}), stcmot {stcmot.__version__}"
+            + (f" at {commit}" if commit else ""),
+            "date": time.strftime("%Y-%m-%d"),
+            "validation": {k: round(float(v), 4) for k, v in val.items()},
+            "unseen_tests": {
+                f"seed {seed}, {n} x {frames}": {
+                    k: overall[k] for k in ("MOTA", "IDF1", "Precision", "Recall", "IDSW", "GT")
+                }
+                for (seed, n, frames), overall in zip(tests, scores, strict=True)
+            },
+        }
+        path = write_model_safetensors(net, args.write_demo, dtype=HALF, notes=notes)
+        print(f"\nwrote {path} ({path.stat().st_size / 2**20:.1f} MiB): stcmot track --ckpt demo")
     return 0
 
 

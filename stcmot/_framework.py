@@ -1,7 +1,9 @@
 """Framework notices stcmot causes and understands, silenced; what a user must act on stays.
 
 Lightning and torch print a few lines on every run that say nothing a stcmot user can act on:
-Lightning's advertisement of its cloud logger, the model summary's note that it cannot size a
+Lightning's advertisement of its cloud logger, its list of accelerators (GPU, TPU, HPU
+available) and its mixed-precision line (stcmot's training line says the precision and the
+device), the model summary's note that it cannot size a
 bf16 model, torch's deprecation of ``LeafSpec`` that Lightning itself still triggers, the
 logging-interval note of a short run and the empty-validation note of a fit without a
 validation split.
@@ -16,7 +18,17 @@ import warnings
 
 __all__ = ["quiet"]
 
-_LOG_PREFIXES = ("💡 Tip:",)  # Lightning's rank_zero_info advertisements
+# Lightning's rank_zero_info advertisements, and what stcmot's own training line says (the
+# precision and the device; accelerators a CPU user does not have). Lightning's warning that
+# a GPU is available but not used is a warning, not one of these, and stays.
+_LOG_PREFIXES = (
+    "💡 Tip:",
+    "GPU available:",
+    "TPU available:",
+    "HPU available:",
+    "Using bfloat16 Automatic Mixed Precision",
+    "Using 16bit Automatic Mixed Precision",
+)
 
 
 class _DropTips(logging.Filter):

@@ -51,6 +51,8 @@ __all__ = [
     "safe_load",
     "trusted",
     "read_model_file",
+    "BUNDLED_MODELS",
+    "model_file",
     "UntrustedFileError",
 ]
 
@@ -459,17 +461,50 @@ SAFETENSORS_KEY = "stcmot"  # the header's metadata entry: a JSON document
 SAFETENSORS_FORMAT = 1
 
 
+# models shipped inside the package (``stcmot/assets``), opened by name wherever a checkpoint is
+# asked for: ``stcmot track --ckpt demo``, ``stcmot.load_model("demo")``
+BUNDLED_MODELS = {
+    "demo": (
+        "demo.safetensors",
+        "the synthetic recipe's model trained 12 epochs on synthetic UAV video (benchmarks/"
+        "synthetic.py --write-demo retrains it)",
+    ),
+}
+
+
+def model_file(path: str | os.PathLike) -> Path:
+    """The file a checkpoint argument names: a path, or the name of a bundled model
+    (:data:`BUNDLED_MODELS`, such as ``demo``) where no file or folder of that name exists.
+
+    Raises:
+        StcmotError: a bundled model missing from this installation.
+    """
+    p = Path(path)
+    name = str(path)
+    if name not in BUNDLED_MODELS or p.exists():
+        return p
+    file = Path(__file__).resolve().parent / "assets" / BUNDLED_MODELS[name][0]
+    if not file.is_file():
+        raise StcmotError(
+            f"the bundled model {name!r} is missing from this installation ({file}); reinstall "
+            "stcmot, or name a checkpoint file"
+        )
+    return file
+
+
 def read_model_file(path: str | os.PathLike, *, trust: bool | None = None) -> tuple[dict, dict]:
     """What rebuilds a trained network, and its weights, from a training checkpoint or a
     ``.safetensors`` model file: ``(description, state)`` where ``description`` has
     ``recipe`` (or ``network`` for a composed one) and ``imports``, and ``state`` the
     network's state dict (no ``net.`` prefix).
 
+    ``path`` may be a bundled model's name (``demo``, :func:`model_file`).
+
     Raises:
         UntrustedFileError: a torch file that needs full unpickling, not trusted.
         StcmotError: unreadable, not a stcmot model file.
     """
-    path = Path(path)
+    path = model_file(path)
     if path.suffix != ".safetensors":
         ckpt = read_training_checkpoint(path, trust=trust)
         hp = ckpt["hyper_parameters"]

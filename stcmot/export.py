@@ -202,11 +202,23 @@ def verify_onnx(
     )
 
 
-def write_model_safetensors(net: nn.Module, path: str | os.PathLike) -> Path:
+def write_model_safetensors(
+    net: nn.Module,
+    path: str | os.PathLike,
+    *,
+    dtype: torch.dtype | None = None,
+    notes: dict | None = None,
+) -> Path:
     """Write a trained network as a ``.safetensors`` file that needs no pickle to open: its
     weights, and in the header what rebuilds it (the recipe, or for a network composed in
     Python its slots' description; the user modules its plugins came from). Written to a
     temporary file, then renamed.
+
+    Args:
+        dtype: store the floating-point tensors in this type (``torch.float16`` halves the
+            file; loading casts them back to the network's fp32 parameters).
+        notes: JSON-able facts about the model kept in the header (``notes``), such as how it
+            was trained and what it scores.
 
     Raises:
         StcmotError: a composed network that cannot be described; the folder is not writable.
@@ -227,7 +239,11 @@ def write_model_safetensors(net: nn.Module, path: str | os.PathLike) -> Path:
         meta["network"] = describe_network(net)
     else:
         meta["decode"] = net.decode_settings()
+    if notes:
+        meta["notes"] = notes
     state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
+    if dtype is not None:
+        state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
     path = Path(path)
     atomic_write_bytes(path, save(state, metadata={SAFETENSORS_KEY: json.dumps(meta, default=str)}))
     return path

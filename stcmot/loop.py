@@ -293,7 +293,7 @@ def run_tracking(
     fmt: str = "visdrone",
     resume: bool = False,
     progress: bool = True,
-    video: bool = False,
+    video: bool | str = False,
     on_frame=None,
     quiet: bool = False,
 ) -> list[SequenceResult]:
@@ -302,7 +302,8 @@ def run_tracking(
     ``out_dir`` may be a callable that makes the folder: it is called once the first sequence
     has been tracked, so a run that fails at once leaves nothing behind. With ``video``, each
     sequence also gets ``<seq>.mp4`` (boxes, ids, trails), ``<seq>_strip.png`` (sample frames)
-    and, with a model, ``<seq>_embeddings.png`` (the identities' embeddings projected to 2-D).
+    and, with a model, ``<seq>_embeddings.png`` (the identities' embeddings projected to 2-D);
+    ``video`` may name the codec (:data:`stcmot.render.VIDEO_CODECS`; True: ``auto``).
     ``on_frame``: called after each frame; ``quiet``: no line per sequence (a worker's parent
     prints them).
     """
@@ -344,7 +345,7 @@ def run_tracking(
             images = (
                 src.frames() if _is_generator(src.frames) else _video_frames(src, set(res.skipped))
             )
-            render_sequence(
+            codec = render_sequence(
                 images,
                 res.num_frames,
                 res.frames,
@@ -352,6 +353,7 @@ def run_tracking(
                 res.boxes_xywh,
                 folder / f"{src.name}.mp4",
                 folder / f"{src.name}_strip.png",
+                codec=video if isinstance(video, str) else "auto",
             )
             if res.embeddings is not None and len(res.embeddings):
                 _plot_embeddings(src, res, folder / f"{src.name}_embeddings.png")
@@ -360,9 +362,10 @@ def run_tracking(
             how = f" ({net.describe()})" if hasattr(net, "describe") else ""
             n = len(res.skipped)
             bad = f", {n} bad frame{'s' if n != 1 else ''} skipped" if n else ""
+            shown = f"; video {src.name}.mp4 ({codec})" if video and codec else ""
             print(
                 f"{src.name}: {res.num_frames} frames{bad}, {len(np.unique(res.ids))} tracks, "
-                f"{fps:.1f} frames/s{how} -> {target}",
+                f"{fps:.1f} frames/s{how} -> {target}{shown}",
                 file=sys.stderr,
             )
             why = no_tracks_reason(res, with_model=net is not None)

@@ -42,7 +42,7 @@ class Job:
     categories: list[int] | None
     imports: list[str] = field(default_factory=list)  # user code the plugins come from
     format: str = "visdrone"
-    video: bool = False
+    video: bool | str = False
     compile: bool = False
     trust: bool = False  # --trust-checkpoint (a worker process does not inherit the setting)
     bad_frames: str = "error"  # --bad-frames (the parent checked the frames already)

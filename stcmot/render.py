@@ -1,5 +1,6 @@
-"""Pictures of tracking results: an MP4 with boxes, ids and short trails, a PNG strip of sample
-frames, and a 2-D projection of the tracked identities' embeddings (as the paper's Fig. 1)."""
+"""Pictures of tracking results: an MP4 with boxes, ids and short trails (H.264 or VP9, which
+browsers play, where the installed OpenCV can write them), a PNG strip of sample frames, and a
+2-D projection of the tracked identities' embeddings (as the paper's Fig. 1)."""
 
 from __future__ import annotations
 
@@ -59,6 +60,93 @@ def draw_frame(
     return out
 
 
+# --video codecs, in the order ``auto`` tries them: (OpenCV fourcc, name said to the user).
+# opencv-python-headless's FFmpeg has no H.264 encoder (its avc1 asks for a hardware one), but
+# VP9 (libvpx) in MP4, which Chrome, Firefox and Edge play; MPEG-4 Part 2 is the last resort
+# (players such as VLC only, but about 100x faster to write than VP9).
+VIDEO_CODECS = {
+    "h264": ("avc1", "H.264"),
+    "vp9": ("vp09", "VP9"),
+    "mp4v": ("mp4v", "MPEG-4 Part 2"),
+}
+_CODEC_WORKS: dict[str, bool] = {}
+
+
+def _quiet_opencv():
+    """OpenCV's and FFmpeg's messages off while a codec is tried (a missing H.264 encoder
+    prints half a dozen error lines before the writer reports that it did not open)."""
+    import contextlib
+
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    import cv2
+
+    @contextlib.contextmanager
+    def quiet():
+        logging = getattr(getattr(cv2, "utils", None), "logging", None)
+        before = logging.getLogLevel() if logging else None
+        if logging:
+            logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+        try:
+            yield
+        finally:
+            if logging:
+                logging.setLogLevel(before)
+
+    return quiet()
+
+
+def open_video_writer(path: str | os.PathLike, fps: float, size: tuple[int, int], codec="auto"):
+    """A ``cv2.VideoWriter`` on ``path`` for frames of ``size`` (W, H) and the codec's name.
+
+    ``codec``: ``auto`` (the first of :data:`VIDEO_CODECS` this OpenCV can write: H.264, else
+    VP9, else MPEG-4 Part 2) or one of its keys.
+
+    Raises:
+        StcmotError: a codec this OpenCV cannot write, or an unknown one.
+    """
+    import cv2
+
+    from stcmot.errors import StcmotError
+
+    if codec != "auto" and codec not in VIDEO_CODECS:
+        raise StcmotError(
+            f"--video-codec {codec!r}: expected auto or one of {', '.join(VIDEO_CODECS)}"
+        )
+    order = list(VIDEO_CODECS) if codec == "auto" else [codec]
+    for key in order:
+        if _CODEC_WORKS.get(key) is False:
+            continue
+        fourcc = cv2.VideoWriter_fourcc(*VIDEO_CODECS[key][0])
+        with _quiet_opencv():
+            writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, fourcc, fps, tuple(size))
+        _CODEC_WORKS[key] = writer.isOpened()
+        if writer.isOpened():
+            return writer, VIDEO_CODECS[key][1]
+        writer.release()
+        Path(path).unlink(missing_ok=True)
+    raise StcmotError(
+        f"--video-codec {codec}: this OpenCV cannot write "
+        + (VIDEO_CODECS[codec][1] if codec != "auto" else "any of " + ", ".join(VIDEO_CODECS))
+        + (" (--video-codec auto picks one it can)" if codec != "auto" else ""),
+        file=path,
+    )
+
+
+def check_video_codec(codec: str = "auto") -> str:
+    """The :data:`VIDEO_CODECS` key that ``codec`` writes on this machine (``auto``: the first
+    that works), tried on a small file.
+
+    Raises:
+        StcmotError: an unknown codec, or one this OpenCV cannot write.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="stcmot-codec-") as tmp:
+        writer, name = open_video_writer(Path(tmp) / "probe.mp4", 30.0, (64, 64), codec)
+        writer.release()
+    return next(k for k, v in VIDEO_CODECS.items() if v[1] == name)
+
+
 def _check_video(tmp: Path, target: Path, written: int) -> None:
     """OpenCV's writer reports no write error (a full disk leaves a file without its index):
     the finished file must open and hold the frames written, else the write failed."""
@@ -91,10 +179,13 @@ def render_sequence(
     *,
     fps: float = 30.0,
     strip_frames: int = 4,
-) -> None:
-    """Write an MP4 of a tracked sequence and/or a PNG strip of ``strip_frames`` sample frames.
+    codec: str = "auto",
+) -> str | None:
+    """Write an MP4 of a tracked sequence and/or a PNG strip of ``strip_frames`` sample frames;
+    return the video's codec name (None without a video).
 
-    ``images`` yields the sequence's BGR frames 1..num_frames in order.
+    ``images`` yields the sequence's BGR frames 1..num_frames in order; ``codec`` is
+    :func:`open_video_writer`'s.
 
     Both files are written to a temporary name and renamed when complete.
     """
@@ -106,7 +197,7 @@ def render_sequence(
     samples = set(
         np.linspace(1, num_frames, min(strip_frames, num_frames)).round().astype(int).tolist()
     )
-    strip, trails, writer, tmp = [], {}, None, None
+    strip, trails, writer, tmp, used = [], {}, None, None, None
     try:
         for f, image in zip(
             range(1, num_frames + 1), images, strict=False
@@ -119,7 +210,7 @@ def render_sequence(
                     video_path.parent.mkdir(parents=True, exist_ok=True)
                     tmp = video_path.with_name(f".{video_path.stem}.tmp{video_path.suffix}")
                     h, w = img.shape[:2]
-                    writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+                    writer, used = open_video_writer(tmp, fps, (w, h), codec)
                     written = 0
                 writer.write(img)
                 written += 1
@@ -153,6 +244,7 @@ def render_sequence(
         ok, data = cv2.imencode(".png", row)
         if ok:
             atomic_write_bytes(strip_path, data.tobytes())
+    return used
 
 
 def project_embeddings(embeddings: np.ndarray, method: str = "auto") -> tuple[np.ndarray, str]:

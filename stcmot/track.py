@@ -214,7 +214,7 @@ def track(
     out: str | os.PathLike | None = None,
     name: str | None = None,
     format: str = "visdrone",
-    video: bool = False,
+    video: bool | str = False,
     resume: bool = False,
     overwrite: bool = False,
     progress: bool = True,
@@ -247,7 +247,9 @@ def track(
             first sequence is tracked).
         name: the run name when ``out`` is None (default: the recipe's).
         format: the result file format, ``visdrone`` or ``mot``.
-        video: also write ``<seq>.mp4``, ``<seq>_strip.png`` and ``<seq>_embeddings.png``.
+        video: also write ``<seq>.mp4``, ``<seq>_strip.png`` and ``<seq>_embeddings.png``;
+            True or ``"auto"`` picks the video codec (H.264, else VP9, which browsers play,
+            else MPEG-4 Part 2), or name one of :data:`stcmot.render.VIDEO_CODECS`.
         resume: skip sequences whose result file exists in ``out``.
         overwrite: replace result files that exist in ``out`` (without it, or ``resume``, an
             existing one is an error before any work: results are never replaced silently).
@@ -318,6 +320,10 @@ def _track(
             "track the images with --source"
         )
     _refuse_unused_overrides(overrides, bool(model))  # before the model is loaded
+    if video:  # a codec this OpenCV cannot write fails now, not after the tracking
+        from stcmot.render import check_video_codec
+
+        video = check_video_codec("auto" if video is True else str(video))
     rank = distributed_rank()
     if rank is not None and out is None:
         raise StcmotError(

@@ -192,6 +192,9 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         "callbacks": callbacks,
         "logger": logger,
         "enable_progress_bar": cb.progress_bar != "none",
+        # the training line says the network's size; trainer.enable_model_summary=true shows
+        # Lightning's table of modules
+        "enable_model_summary": trainer_cfg.get("enable_model_summary", False),
         **overrides,
     }
     from lightning.fabric.utilities.exceptions import MisconfigurationException
@@ -208,6 +211,16 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
 
         rank_zero_info(said)
     return trainer
+
+
+def _device_name(trainer) -> str:
+    """``cpu``, ``cuda:0``, or ``2 x cuda`` for a fit over several devices."""
+    try:
+        device = trainer.strategy.root_device
+    except Exception:  # an accelerator Lightning cannot name before it starts
+        return str(type(trainer.accelerator).__name__).replace("Accelerator", "").lower()
+    n = int(getattr(trainer, "num_devices", 1) or 1)
+    return f"{n} x {device.type}" if n > 1 else str(device)
 
 
 def fit(
@@ -321,8 +334,10 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
             shutil.rmtree(run_dir, ignore_errors=True)
         raise
     if os.environ.get("LOCAL_RANK", "0") == "0":
+        size = sum(p.numel() for p in module.net.parameters()) / 1e6
         print(
-            f"stcmot: training in {run_dir} (config.yaml, checkpoints/, logs/)",
+            f"stcmot: training in {run_dir} (config.yaml, checkpoints/, logs/): a network of "
+            f"{size:.1f} M parameters, {trainer.precision} on {_device_name(trainer)}",
             file=sys.stderr,
             flush=True,
         )

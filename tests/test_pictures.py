@@ -121,3 +121,25 @@ def test_the_curves_verb(tmp_path):
     assert main(["curves", str(run), "--out", str(tmp_path / "c.png")]) == 0
     assert cv2.imread(str(tmp_path / "c.png")) is not None
     assert main(["curves", str(tmp_path / "nothing")]) == 2
+
+
+def test_video_codecs_are_tried_in_order_and_a_wrong_one_is_one_line(tmp_path):
+    """auto takes the first codec this OpenCV writes (a missing H.264 encoder falls through to
+    VP9, then MPEG-4 Part 2); a named codec it cannot write, or an unknown name, is refused."""
+    from stcmot.errors import StcmotError
+    from stcmot.render import VIDEO_CODECS, check_video_codec, open_video_writer
+
+    works = []
+    for key in VIDEO_CODECS:
+        try:
+            works.append(check_video_codec(key))
+        except StcmotError as exc:
+            assert f"--video-codec {key}: this OpenCV cannot write" in exc.message
+    assert "mp4v" in works  # every OpenCV build with FFmpeg writes it
+    assert check_video_codec("auto") == works[0]
+    writer, name = open_video_writer(tmp_path / "a.mp4", 10.0, (64, 48), "mp4v")
+    writer.write(np.zeros((48, 64, 3), np.uint8))
+    writer.release()
+    assert name == "MPEG-4 Part 2" and cv2.VideoCapture(str(tmp_path / "a.mp4")).read()[0]
+    with pytest.raises(StcmotError, match="--video-codec 'theora': expected auto or one of"):
+        check_video_codec("theora")

@@ -252,8 +252,10 @@ def test_python_tracking_gets_the_cli_policy(trained, tmp_path, capsys):
     assert py == cli and len(py) > 0
 
 
-def test_track_video_outputs(trained, tmp_path):
+def test_track_video_outputs(trained, tmp_path, capsys):
     import cv2
+
+    from stcmot.render import VIDEO_CODECS, check_video_codec
 
     tmp, run = trained
     out = tmp_path / "vid"
@@ -274,11 +276,19 @@ def test_track_video_outputs(trained, tmp_path):
         ]
     )
     assert code == 0
+    # the first codec of H.264, VP9 (the browsers' codecs), MPEG-4 Part 2 this OpenCV writes,
+    # said on the sequence's line and held by the file
+    codec = check_video_codec("auto")
+    assert f"video synth_0000.mp4 ({VIDEO_CODECS[codec][1]})" in capsys.readouterr().err
     cap = cv2.VideoCapture(str(out / "synth_0000.mp4"))
     n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+    fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
     ok, frame = cap.read()
     cap.release()
     assert ok and n == 6 and frame.shape[:2] == (192, 320)
+    assert fourcc in {"h264": ("avc1", "h264"), "vp9": ("vp90", "vp09"), "mp4v": ("fmp4", "mp4v")}[
+        codec
+    ], fourcc
     strip = cv2.imread(str(out / "synth_0000_strip.png"))
     assert strip.shape[0] == 192 and strip.shape[1] == 4 * 320
     assert not list(out.glob(".*"))  # no temporary files left

@@ -12,7 +12,9 @@ __all__ = ["add_cli_arguments", "run_cli"]
 
 def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     """The ``stcmot export`` options."""
-    parser.add_argument("--ckpt", required=True, help="trained checkpoint")
+    parser.add_argument(
+        "--ckpt", required=True, help="trained checkpoint, or demo: the model shipped with stcmot"
+    )
     parser.add_argument("--out", required=True, help="output file")
     parser.add_argument(
         "--format",

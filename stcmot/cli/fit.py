@@ -9,8 +9,8 @@ from stcmot.errors import StcmotError
 __all__ = ["add_cli_arguments", "run_cli", "add_recipe_arguments", "CKPT_HELP"]
 
 CKPT_HELP = (
-    "fit: stcmot checkpoint whose weights start the training; validate/test: the checkpoint "
-    "to evaluate"
+    "fit: stcmot checkpoint (or demo, the model shipped with stcmot) whose weights start the "
+    "training; validate/test: the checkpoint to evaluate"
 )
 
 

@@ -13,7 +13,13 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "overrides", nargs="*", metavar="key=value", help="recipe/tracker overrides"
     )
-    parser.add_argument("--ckpt", "--checkpoint", dest="ckpt", help="trained checkpoint")
+    parser.add_argument(
+        "--ckpt",
+        "--checkpoint",
+        dest="ckpt",
+        help="trained checkpoint (last.ckpt, a .safetensors model file) or demo: the model "
+        "shipped with stcmot",
+    )
     parser.add_argument(
         "--onnx", help="ONNX file from stcmot export, run with ONNX Runtime (instead of --ckpt)"
     )
@@ -64,6 +70,12 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         help="also write <seq>.mp4 (boxes, ids, trails), <seq>_strip.png and <seq>_embeddings.png",
     )
     parser.add_argument(
+        "--video-codec",
+        choices=("auto", "h264", "vp9", "mp4v"),
+        help="the video's codec (implies --video): auto (default) takes H.264, else VP9 (both "
+        "play in browsers), else mp4v (MPEG-4 Part 2: fastest to write, not for browsers)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="skip sequences whose results are complete"
     )
     parser.add_argument(
@@ -94,7 +106,7 @@ def run_cli(args: argparse.Namespace) -> int:
         out=args.out,
         name=args.name,
         format=args.format,
-        video=args.video,
+        video=args.video_codec or args.video,
         resume=args.resume,
         overwrite=args.overwrite,
         progress=not args.no_progress,

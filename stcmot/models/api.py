@@ -30,8 +30,10 @@ def load_model(
     for a network composed in Python, from the description of its slots it stores.
 
     Args:
-        checkpoint: ``last.ckpt`` or any checkpoint of a run, or a ``.safetensors`` model
-            file (``stcmot export --format safetensors``: no pickle at all).
+        checkpoint: ``last.ckpt`` or any checkpoint of a run, a ``.safetensors`` model
+            file (``stcmot export --format safetensors``: no pickle at all), or ``"demo"``:
+            the model shipped with stcmot (the synthetic recipe's, trained on synthetic UAV
+            video; :data:`stcmot.checkpoints.BUNDLED_MODELS`).
         device: where to put it: ``auto`` (CUDA when available, else the CPU), ``cpu``,
             ``cuda`` or ``cuda:N`` (:func:`stcmot.runtime.resolve_device`). To track with it on
             a device in a precision, or with an exported ONNX file, use
@@ -54,8 +56,10 @@ def load_model(
             file=checkpoint,
         )
     device = resolve_device(device, field="device")
-    from stcmot.checkpoints import load_state_dict_report, read_model_file
+    from stcmot.checkpoints import load_state_dict_report, model_file, read_model_file
     from stcmot.models.network import build_network
+
+    checkpoint = model_file(checkpoint)  # a path, or a bundled model's name ("demo")
 
     hp, state = read_model_file(checkpoint, trust=True if trust else None)
     recipe = hp.get("recipe") or {}
