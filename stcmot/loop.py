@@ -42,6 +42,9 @@ class SequenceResult:
     skipped: tuple[int, ...] = ()  # bad frames stepped without detections (--bad-frames skip)
     num_detections: int = 0  # what the model (or the detection file) gave, over all frames
     best_score: float = 0.0  # the highest detection score of the sequence
+    # the detections before tracking (keep_detections): (K, 7) frame, x1, y1, x2, y2, score,
+    # class index
+    detections: np.ndarray | None = None
 
     def as_results(self, format: str = "visdrone"):
         """The rows as the ``<seq>.txt`` file of ``format`` holds them (boxes rounded as
@@ -61,6 +64,7 @@ def track_source(
     categories: np.ndarray | None = None,
     progress: bool = True,
     keep_embeddings: bool = False,
+    keep_detections: bool = False,
     on_frame=None,
 ) -> SequenceResult:
     """Step every frame 1..N of one sequence through the model (optional) and the tracker
@@ -75,6 +79,7 @@ def track_source(
         net.reset()
     rows: list[np.ndarray] = []
     embs: list[np.ndarray] = []
+    kept: list[np.ndarray] = []  # keep_detections
     skipped: list[int] = []
     frame_iter = src.frames() if _is_generator(src.frames) else None  # videos are read in order
     bar = _progress(src, progress)
@@ -115,6 +120,10 @@ def track_source(
         if len(dets):
             n_dets += len(dets)
             best = max(best, float(np.nanmax(dets.scores, initial=0.0)))
+            if keep_detections:
+                kept.append(
+                    np.column_stack([np.full(len(dets), f), dets.boxes, dets.scores, dets.classes])
+                )
         tracks = tracker.update(dets, image)
         if len(tracks):
             a = tracks.as_array()  # (M, 8) x1,y1,x2,y2,id,score,class,det_index
@@ -152,6 +161,7 @@ def track_source(
         tuple(skipped),
         n_dets,
         best,
+        (np.concatenate(kept) if kept else np.zeros((0, 7))) if keep_detections else None,
     )
 
 
@@ -296,6 +306,7 @@ def run_tracking(
     video: bool | str = False,
     on_frame=None,
     quiet: bool = False,
+    save_detections=None,
 ) -> list[SequenceResult]:
     """Track every source and write ``<out_dir>/<seq>.txt`` for each (atomically).
 
@@ -305,7 +316,9 @@ def run_tracking(
     and, with a model, ``<seq>_embeddings.png`` (the identities' embeddings projected to 2-D);
     ``video`` may name the codec (:data:`stcmot.render.VIDEO_CODECS`; True: ``auto``).
     ``on_frame``: called after each frame; ``quiet``: no line per sequence (a worker's parent
-    prints them).
+    prints them). ``save_detections``: a folder for the model's detections before tracking,
+    ``<seq>.txt`` per sequence in the VisDrone layout with id -1 (what ``--detections`` reads
+    back: another tracker on the same boxes, without the model).
     """
     if video and any(src.frames is None for src in sources):
         raise StcmotError(
@@ -329,6 +342,7 @@ def run_tracking(
             categories=categories,
             progress=progress,
             keep_embeddings=video,
+            keep_detections=save_detections is not None,
             on_frame=on_frame,
         )
         if folder is None:
@@ -339,6 +353,20 @@ def run_tracking(
         write_results(
             target, res.frames, res.ids, res.boxes_xywh, res.scores, res.classes, format=fmt
         )
+        if save_detections is not None and res.detections is not None:
+            d = res.detections
+            cls = d[:, 6].astype(np.int64)
+            if categories is not None and len(cls):
+                cls = categories[cls]
+            write_results(
+                Path(save_detections) / f"{src.name}.txt",
+                d[:, 0].astype(np.int64),
+                np.full(len(d), -1),
+                np.column_stack([d[:, 1], d[:, 2], d[:, 3] - d[:, 1], d[:, 4] - d[:, 2]]),
+                d[:, 5],
+                cls,
+                format="visdrone",
+            )
         if video:
             from stcmot.render import render_sequence
 

@@ -46,6 +46,7 @@ class Job:
     compile: bool = False
     trust: bool = False  # --trust-checkpoint (a worker process does not inherit the setting)
     bad_frames: str = "error"  # --bad-frames (the parent checked the frames already)
+    save_detections: str | None = None  # --save-detections folder
 
 
 def distributed_rank() -> tuple[int, int, int] | None:
@@ -145,6 +146,7 @@ def _worker_track(name: str, folder: str) -> tuple[str, int, int, float, str, st
         video=job.video,
         on_frame=tick,
         quiet=True,
+        save_detections=job.save_detections,
     )
     net = _STATE["net"]
     how = f" ({net.describe()})" if hasattr(net, "describe") else ""

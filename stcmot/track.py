@@ -100,12 +100,12 @@ DETECTIONS_RECIPE = {
 COMPOSED_RECIPE = {"name": "composed", "data": {"train": "unused"}}
 
 
-def _check_out(out: Path, sources, *, resume: bool, overwrite: bool) -> None:
+def _check_out(out: Path, sources, *, resume: bool, overwrite: bool, what="--out") -> None:
     """Before any work: ``out`` is (or can be) a writable folder, and no result file there
     would be replaced unless asked (``resume`` skips them, ``overwrite`` replaces them)."""
     from stcmot._io import check_output_dir
 
-    check_output_dir(out, what="--out")
+    check_output_dir(out, what=what)
     if resume or overwrite:
         return
     existing = [s.name for s in sources if (out / f"{s.name}.txt").exists()]
@@ -113,7 +113,7 @@ def _check_out(out: Path, sources, *, resume: bool, overwrite: bool) -> None:
         shown = ", ".join(f"{n}.txt" for n in existing[:3]) + (" ..." if len(existing) > 3 else "")
         raise StcmotError(
             f"{len(existing)} result file(s) exist already ({shown}): pass --resume to keep "
-            "them and track the rest, --overwrite to replace them, or another --out",
+            f"them and track the rest, --overwrite to replace them, or another {what}",
             file=out,
         )
 
@@ -225,6 +225,7 @@ def track(
     compile: bool = False,
     trust: bool = False,
     bad_frames: str = "error",
+    save_detections: str | os.PathLike | None = None,
 ) -> Path | None:
     """Track videos, image folders or data sets with a trained model, or detection files with
     a tracker alone, and write ``<seq>.txt`` per sequence: what ``stcmot track`` runs.
@@ -268,6 +269,9 @@ def track(
             bad frames without detections and counts them.
         trust: load a checkpoint that needs full unpickling (it runs any code the file
             carries; :func:`stcmot.checkpoints.trusted`).
+        save_detections: also write the model's detections before tracking to this folder,
+            ``<seq>.txt`` per sequence (VisDrone layout, id -1), which ``detections`` reads
+            back: other trackers on the same boxes without running the model again.
         workers: track the sequences over this many processes (:mod:`stcmot.parallel`; the
             files equal one process's). Under ``torchrun`` each rank takes its share instead
             (``out`` is then required).
@@ -285,12 +289,13 @@ def track(
         return _track(
             source, detections, ckpt, recipe, overrides, tracker, out, name, format, video,
             resume, overwrite, progress, onnx, device, precision, workers, compile, bad_frames,
+            save_detections,
         )  # fmt: skip
 
 
 def _track(
     source, detections, ckpt, recipe, overrides, tracker, out, name, format, video, resume,
-    overwrite, progress, onnx, device, precision, workers, compile, bad_frames,
+    overwrite, progress, onnx, device, precision, workers, compile, bad_frames, save_detections,
 ) -> Path | None:  # fmt: skip
     from stcmot.checkpoints import is_trusted
     from stcmot.parallel import check_workers, distributed_rank
@@ -319,6 +324,11 @@ def _track(
             "stcmot track: --detections are tracked without a model; drop --ckpt/--onnx, or "
             "track the images with --source"
         )
+    if save_detections is not None and not source:
+        raise StcmotError(
+            "stcmot track: --save-detections writes a model's detections: track --source with "
+            "--ckpt or --onnx"
+        )
     _refuse_unused_overrides(overrides, bool(model))  # before the model is loaded
     if video:  # a codec this OpenCV cannot write fails now, not after the tracking
         from stcmot.render import check_video_codec
@@ -334,6 +344,8 @@ def _track(
     live = bool(source) and is_live_source(source)
     if live:  # a camera index or a stream URL: tracked as it arrives (stcmot.live)
         check_live_options(workers=workers, video=video, resume=resume, model=model)
+        if save_detections is not None:
+            raise StcmotError("--save-detections is for files and folders, not a live source")
         if rank is not None:
             raise StcmotError("a live source is one stream: track it without torchrun")
         sources = [Source(live_name(source), 0, None)]
@@ -392,6 +404,20 @@ def _track(
         print(f"stcmot: resuming {out}", file=sys.stderr)
     if out is not None:  # before any tracking: a place to write, and nothing replaced unasked
         _check_out(Path(out), sources, resume=resume, overwrite=overwrite)
+    if save_detections is not None:
+        if out is not None and Path(save_detections).resolve() == Path(out).resolve():
+            raise StcmotError(
+                "--save-detections: give a folder of its own (the results in --out have the "
+                "same file names)",
+                file=save_detections,
+            )
+        _check_out(
+            Path(save_detections),
+            sources,
+            resume=resume,
+            overwrite=overwrite,
+            what="--save-detections",
+        )
     from omegaconf import OmegaConf
 
     from stcmot.runs import start_run
@@ -442,6 +468,7 @@ def _track(
                 compile=compile,
                 trust=is_trusted(),
                 bad_frames=bad_frames,
+                save_detections=None if save_detections is None else str(save_detections),
             ),
         )
     run_tracking(
@@ -454,6 +481,7 @@ def _track(
         resume=resume,
         progress=progress,
         video=video,
+        save_detections=save_detections,
     )
     if out:
         return Path(out)

@@ -294,6 +294,36 @@ def test_track_video_outputs(trained, tmp_path, capsys):
     assert not list(out.glob(".*"))  # no temporary files left
 
 
+def test_saved_detections_track_again_without_the_model(trained, tmp_path, capsys):
+    """--save-detections writes what the model detected before tracking; --detections reads
+    it back, so another tracker runs on the same boxes, and the model's tracker on them
+    reproduces the model's tracks row for row."""
+    from stcmot.data.sources import read_det_file
+
+    tmp, run = trained
+    dets, first, again = tmp_path / "dets", tmp_path / "first", tmp_path / "again"
+    common = ["tracker.track_thresh=0.01", "tracker.new_track_thresh=0.01", "tracker.per_class=true"]
+    base = ["track", "--no-progress", "--tracker", "bytetrack", "tracker.mode=iou", *common]
+    args = [*base, "--ckpt", str(run / "checkpoints" / "last.ckpt"), "--source"]
+    assert main([*args, str(tmp / "data" / "val"), "--out", str(first),
+                 "--save-detections", str(dets)]) == 0  # fmt: skip
+    rows, last = read_det_file(dets / "synth_0000.txt")
+    assert last >= 1 and sum(len(r) for r in rows.values()) > 0
+    lines = (dets / "synth_0000.txt").read_text().splitlines()
+    assert all(line.split(",")[1] == "-1" for line in lines)  # no ids: detections
+    assert main([*base, "--detections", str(dets), "--out", str(again)]) == 0
+    names = sorted(p.name for p in first.glob("*.txt"))
+    assert names and names == sorted(p.name for p in again.glob("*.txt"))
+    for name in names:
+        ours = np.loadtxt(first / name, delimiter=",", ndmin=2)
+        back = np.loadtxt(again / name, delimiter=",", ndmin=2)
+        assert ours.shape == back.shape and len(ours)
+        np.testing.assert_allclose(back, ours, atol=2e-3)  # the written boxes' rounding
+    capsys.readouterr()
+    code = main([*base, "--detections", str(dets), "--save-detections", str(tmp_path / "x")])
+    assert code == 2 and "--save-detections writes a model's detections" in capsys.readouterr().err
+
+
 def test_embedding_projection(tmp_path):
     import cv2
 

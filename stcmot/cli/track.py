@@ -76,6 +76,12 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         "play in browsers), else mp4v (MPEG-4 Part 2: fastest to write, not for browsers)",
     )
     parser.add_argument(
+        "--save-detections",
+        metavar="FOLDER",
+        help="also write the model's detections before tracking, <seq>.txt per sequence, "
+        "which --detections reads back (other trackers on the same boxes, no model)",
+    )
+    parser.add_argument(
         "--resume", action="store_true", help="skip sequences whose results are complete"
     )
     parser.add_argument(
@@ -111,6 +117,7 @@ def run_cli(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         progress=not args.no_progress,
         bad_frames=args.bad_frames,
+        save_detections=args.save_detections,
     )
     print(f"results: {args.out or (folder or 'nothing tracked')}")
     return 0
