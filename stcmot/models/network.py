@@ -130,7 +130,8 @@ class STCMOTNet(DecodeOptions, nn.Module):
         """Both frames through the backbone in one batched call, then the heads.
 
         Args:
-            prev_images, cur_images: (B, 3, H, W) float RGB in [0, 1].
+            prev_images: frame t-1, (B, 3, H, W) float RGB in [0, 1].
+            cur_images: frame t, the same shape.
             box_at: (B, K) flat map positions: frame t's ``wh`` and ``reg`` only there
                 (:meth:`current_outputs`).
         """
