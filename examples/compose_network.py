@@ -41,7 +41,7 @@ def main(argv=None) -> Path:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--data", required=True, help="a training data set root (stcmot synth)")
     p.add_argument("--steps", type=int, default=200)
-    p.add_argument("--input-size", default="320x512", help="HxW, multiples of 32")
+    p.add_argument("--input-size", default="320x512", help="network input height x width (HxW), multiples of 32")
     p.add_argument("--out", type=Path, default=Path("composed.ckpt"))
     args = p.parse_args(argv)
     size = tuple(int(v) for v in args.input_size.split("x"))

@@ -23,7 +23,10 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
         help="onnx (the streaming graph, for ONNX Runtime) or safetensors (the weights and "
         "the recipe, no pickle: the format to share); default: from --out's suffix, else onnx",
     )
-    parser.add_argument("--input-size", help="HxW, e.g. 608x1088")
+    parser.add_argument(
+        "--input-size",
+        help="the graph's network input, height x width (HxW, as data.input_size: the tensor's order), e.g. 608x1088 (default: the recipe's)",
+    )
 
 
 def run_cli(args: argparse.Namespace) -> int:
@@ -53,7 +56,8 @@ def run_cli(args: argparse.Namespace) -> int:
         m = re.fullmatch(r"(\d+)x(\d+)", args.input_size)
         if not m:
             raise StcmotError(
-                f"--input-size: expected HxW such as 608x1088, got {args.input_size!r}"
+                "--input-size: expected height x width (HxW) such as 608x1088, got "
+                f"{args.input_size!r}"
             )
         size = (int(m.group(1)), int(m.group(2)))
     net = load_model(args.ckpt, device="cpu")  # the exporter traces on the CPU
@@ -62,5 +66,6 @@ def run_cli(args: argparse.Namespace) -> int:
     note = (
         "" if diff is None else f"; onnxruntime matches PyTorch to {diff:.2e} (max abs difference)"
     )
-    print(f"wrote {path}{note}")
+    h, w = size or tuple(net.input_size)
+    print(f"wrote {path} (input {h}x{w}, height x width){note}")
     return 0

@@ -323,7 +323,7 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--size",
         default=f"{d.size[0]}x{d.size[1]}",
-        help="frame size WxH in pixels, both >= 64 (default %(default)s)",
+        help="frame size in pixels, width x height as image sizes are written (WxH, both >= 64; default %(default)s); the recipes' data.synth.size is [width, height] too",
     )
     parser.add_argument("--seed", type=int, default=d.seed, help=f"random seed (default {d.seed})")
     parser.add_argument(
@@ -367,7 +367,9 @@ def add_cli_arguments(parser: argparse.ArgumentParser) -> None:
 def _parse_size(text: str) -> tuple[int, int]:
     m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", str(text))
     if not m:
-        raise StcmotError(f"expected WxH such as 640x384, got {text!r}", field="--size")
+        raise StcmotError(
+            f"expected width x height (WxH) such as 640x384, got {text!r}", field="--size"
+        )
     size = (int(m.group(1)), int(m.group(2)))
     if min(size) < MIN_SIZE:
         raise StcmotError(
