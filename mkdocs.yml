@@ -39,6 +39,9 @@ nav:
       - Files: api/files.md
 exclude_docs: |
   make_figure.py
+  hooks.py
+hooks:
+  - docs/hooks.py
 plugins:
   - search
   - mkdocstrings:
