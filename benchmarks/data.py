@@ -26,8 +26,8 @@ Tables:
   1, 2, 4, 8 that divides the frame size and keeps every original pixel at most one decoded
   pixel wide after the letterbox and the pair's drawn zoom (``decode_reduction``). The random
   draw comes first so that ``r`` can follow the drawn zoom; the targets are checked to be
-  identical to the full-size decode. ``FramePairDataset`` does not do this yet (see
-  docs/benchmarks.md).
+  identical to the full-size decode. ``FramePairDataset`` does the same in training
+  (``data.reduced_decode``, on by default).
 """
 
 from __future__ import annotations

@@ -250,7 +250,8 @@ def main() -> int:
             ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=ROOT
         ).stdout.strip()
         notes = {
-            "trained": f"stcmot fit --recipe synthetic ({precision}), stcmot {stcmot.__version__}"
+            "trained": f"stcmot fit --recipe synthetic ({precision})",
+            "written": f"benchmarks/synthetic.py --write-demo, stcmot {stcmot.__version__}"
             + (f" at {commit}" if commit else ""),
             "date": time.strftime("%Y-%m-%d"),
             "validation": {k: round(float(v), 4) for k, v in val.items()},

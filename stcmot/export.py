@@ -202,6 +202,13 @@ def verify_onnx(
     )
 
 
+def _cast_if_finite(t: torch.Tensor, dtype: torch.dtype) -> torch.Tensor:
+    if not t.is_floating_point():
+        return t
+    cast = t.to(dtype)
+    return cast if bool(cast.isfinite().all()) or not bool(t.isfinite().all()) else t
+
+
 def write_model_safetensors(
     net: nn.Module,
     path: str | os.PathLike,
@@ -216,7 +223,9 @@ def write_model_safetensors(
 
     Args:
         dtype: store the floating-point tensors in this type (``torch.float16`` halves the
-            file; loading casts them back to the network's fp32 parameters).
+            file; loading casts them back to the network's fp32 parameters); a tensor whose
+            values the type cannot hold (beyond fp16's 65504: BatchNorm statistics can be) is
+            kept in its own type.
         notes: JSON-able facts about the model kept in the header (``notes``), such as how it
             was trained and what it scores.
 
@@ -242,8 +251,8 @@ def write_model_safetensors(
     if notes:
         meta["notes"] = notes
     state = {k: v.detach().cpu().contiguous() for k, v in net.state_dict().items()}
-    if dtype is not None:
-        state = {k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()}
+    if dtype is not None:  # a tensor the type cannot hold (fp16 tops out at 65504) stays as is
+        state = {k: _cast_if_finite(v, dtype) for k, v in state.items()}
     path = Path(path)
     atomic_write_bytes(path, save(state, metadata={SAFETENSORS_KEY: json.dumps(meta, default=str)}))
     return path

@@ -1,5 +1,6 @@
 """The README's Python blocks run as written (the second at a tiny size: a few literal sizes
-replaced, each replacement checked to be there)."""
+replaced, each replacement checked to be there). Its shell blocks run in
+tests/test_documented_commands.py."""
 
 from __future__ import annotations
 
@@ -8,7 +9,6 @@ from pathlib import Path
 
 import pytest
 
-from stcmot.cli import main
 from stcmot.synth import SynthConfig, synthesize
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -20,30 +20,11 @@ def _blocks() -> list[str]:
 
 @pytest.fixture(scope="module")
 def workdir(tmp_path_factory):
-    """A folder with the README's paths: data/synthetic/train and a trained checkpoint."""
+    """A folder with the README's paths: data/synthetic/train (the model is the bundled demo)."""
     root = tmp_path_factory.mktemp("readme")
     synthesize(
         root / "data/synthetic/train", SynthConfig(sequences=1, frames=4, size=(160, 96), seed=4)
     )
-    code = main(
-        [
-            "fit",
-            "--recipe",
-            "synthetic",
-            f"data.train={root}/data/synthetic/train",
-            "data.val=null",
-            "data.synth=null",
-            "data.input_size=[64,96]",
-            "data.batch_size=2",
-            "model.backbone={name: tiny}",
-            "model.head_conv=16",
-            "trainer.max_steps=1",
-            "callbacks.progress_bar=none",
-            "logger=none",
-            f"run.root={root}/runs",
-        ]
-    )
-    assert code == 0
     return root
 
 
