@@ -5,6 +5,7 @@ being written, the run folder at the start, one line per validation), what it no
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -46,6 +47,9 @@ def test_a_first_fit_says_what_it_does_and_nothing_it_need_not(tmp_path):
     validation = [line for line in lines if " validation: precision " in line]
     assert len(writing) == 2 and len(training) == 1  # train and val splits, then the run
     assert str(tmp_path / "runs" / "fit" / "synthetic") in lines[training[0]]
+    # what Lightning's accelerator, precision and summary lines said, in stcmot's one line
+    assert re.search(r": a network of \d+\.\d M parameters, (32-true|bf16-mixed) on cpu$",
+                     lines[training[0]]), lines[training[0]]  # fmt: skip
     assert writing[-1] < training[0] < lines.index(validation[0])
     assert [v.split(" validation")[0] for v in validation] == ["stcmot: epoch 0", "stcmot: epoch 1"]
     assert "MOTA" in validation[-1] and "IDF1" in validation[-1]  # tracked after the last epoch
@@ -55,6 +59,10 @@ def test_a_first_fit_says_what_it_does_and_nothing_it_need_not(tmp_path):
         "LeafSpec",
         "not supported by the model summary",
         "empty results; scored as zero",
+        "GPU available:",  # stcmot's training line says the device and the precision
+        "TPU available:",
+        "Automatic Mixed Precision",
+        "| Name ",  # Lightning's model summary table (trainer.enable_model_summary=true)
     ):
         assert noise not in err + out.stdout, noise
     # export says one line: the traced-at-one-size notices are understood and silenced
