@@ -27,13 +27,23 @@ def uavdt_root() -> Path:
 
 @pytest.fixture(autouse=True)
 def _user_imports_stay_in_their_test():
-    """User modules a test imports (stcmot.imports) are not recorded in later tests' recipes."""
+    """User modules a test imports (stcmot.imports) and the plugins they register are undone
+    after it: not recorded in later tests' recipes, not registered twice when a later test
+    imports the same file afresh."""
     from stcmot import imports
+    from stcmot.plugins import all_registries
 
     before = dict(imports._IMPORTED)
+    regs = all_registries()
+    for reg in regs.values():
+        reg.list()  # the built-ins loaded first, so that they are part of the snapshot
+    entries = {kind: dict(reg._entries) for kind, reg in regs.items()}
     yield
     imports._IMPORTED.clear()
     imports._IMPORTED.update(before)
+    for kind, reg in all_registries().items():
+        reg._entries.clear()
+        reg._entries.update(entries.get(kind, {}))
 
 
 @pytest.fixture(scope="session")

@@ -19,25 +19,6 @@ REPO = Path(__file__).resolve().parents[1]
 EXAMPLE = REPO / "examples" / "custom_tebm.py"
 
 
-@pytest.fixture(autouse=True)
-def _forget_imports():
-    """What a test imports and registers in this process is undone after it."""
-    from stcmot import imports
-    from stcmot.plugins import all_registries
-
-    before = dict(imports._IMPORTED)
-    regs = all_registries()
-    for reg in regs.values():
-        reg.list()  # the built-ins loaded first, so that they are part of the snapshot
-    entries = {kind: dict(reg._entries) for kind, reg in regs.items()}
-    yield
-    imports._IMPORTED.clear()
-    imports._IMPORTED.update(before)
-    for kind, reg in all_registries().items():
-        reg._entries.clear()
-        reg._entries.update(entries[kind])
-
-
 TINY = [
     "data.synth={sequences: 2, frames: 4, size: [160, 96], seed: 2}",
     "data.input_size=[64,96]",
