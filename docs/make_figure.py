@@ -4,8 +4,8 @@ UAV clip it never saw (boxes, ids and trails from ``stcmot track --video``), fou
 
 Usage::
 
-    python docs/make_figure.py                         # docs/images/tracks.png from --ckpt demo
-    python docs/make_figure.py --ckpt runs/fit/synthetic/checkpoints/best.ckpt --out fig.png
+    python docs/make_figure.py                         # docs/images/tracks.jpg from --ckpt demo
+    python docs/make_figure.py --ckpt runs/fit/synthetic/checkpoints/last.ckpt --out fig.png
 
 Steps: ``stcmot synth`` of one sequence (seed 77, the README's test scenes), ``stcmot track
 --video`` with the model, four evenly spaced frames of the video it wrote, labelled. The file
@@ -61,9 +61,11 @@ def make_figure(ckpt: str, out: Path, *, frames: int = 60, seed: int = 77) -> Pa
     for i, tile in enumerate(tiles):
         y, x = (i // 2) * (h + gap), (i % 2) * (w + gap)
         grid[y : y + h, x : x + w] = tile
-    ok, data = cv2.imencode(".png", grid)
+    suffix = out.suffix.lower() or ".png"  # .jpg keeps the README light (about 150 KB)
+    params = [cv2.IMWRITE_JPEG_QUALITY, 88] if suffix in (".jpg", ".jpeg") else []
+    ok, data = cv2.imencode(suffix, grid, params)
     if not ok:
-        raise RuntimeError("PNG encoding failed")
+        raise RuntimeError(f"{suffix} encoding failed")
     atomic_write_bytes(out, data.tobytes())
     return out
 
@@ -72,7 +74,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--ckpt", default="demo", help="the model (default: the bundled demo)")
     parser.add_argument(
-        "--out", type=Path, default=ROOT / "docs" / "images" / "tracks.png", help="the PNG"
+        "--out", type=Path, default=ROOT / "docs" / "images" / "tracks.jpg", help="PNG or JPEG"
     )
     parser.add_argument("--frames", type=int, default=60, help="frames of the clip (60)")
     args = parser.parse_args(argv)

@@ -143,3 +143,20 @@ def test_video_codecs_are_tried_in_order_and_a_wrong_one_is_one_line(tmp_path):
     assert name == "MPEG-4 Part 2" and cv2.VideoCapture(str(tmp_path / "a.mp4")).read()[0]
     with pytest.raises(StcmotError, match="--video-codec 'theora': expected auto or one of"):
         check_video_codec("theora")
+
+
+def test_the_readme_figure_script_draws_the_demo_models_tracks(tmp_path):
+    """docs/make_figure.py (the README's picture): four labelled frames of the bundled demo
+    model's --video in a 2 x 2 grid."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "docs" / "make_figure.py"
+    spec = importlib.util.spec_from_file_location("make_figure", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.make_figure("demo", tmp_path / "fig.png", frames=8)
+    img = cv2.imread(str(out))
+    assert img.shape == (2 * 320 + 4, 2 * 512 + 4, 3)
+    # the gap between the tiles is white, the tiles are frames
+    assert (img[320:324] == 255).all() and img[:320, :512].std() > 10
