@@ -28,6 +28,7 @@ _LOG_PREFIXES = (
     "HPU available:",
     "Using bfloat16 Automatic Mixed Precision",
     "Using 16bit Automatic Mixed Precision",
+    "`Trainer.fit` stopped: `max_",  # the schedule's end (not "No training batches")
 )
 
 

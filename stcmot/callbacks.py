@@ -268,7 +268,11 @@ class ValidationSummary(L.Callback):
             self.lines.append(line)
             import sys
 
-            print(line, file=sys.stderr, flush=True)
+            bar = trainer.progress_bar_callback
+            if bar is not None and getattr(bar, "is_enabled", False):
+                bar.print(line, file=sys.stderr)  # on its own line, above the bar
+            else:
+                print(line, file=sys.stderr, flush=True)
 
 
 class LearningCheck(L.Callback):

@@ -63,6 +63,7 @@ def test_a_first_fit_says_what_it_does_and_nothing_it_need_not(tmp_path):
         "TPU available:",
         "Automatic Mixed Precision",
         "| Name ",  # Lightning's model summary table (trainer.enable_model_summary=true)
+        "`Trainer.fit` stopped",
     ):
         assert noise not in err + out.stdout, noise
     # export says one line: the traced-at-one-size notices are understood and silenced
