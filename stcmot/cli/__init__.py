@@ -96,7 +96,12 @@ def _show_warning(default, message, category, filename, lineno, file=None, line=
     if not category.__module__.startswith("stcmot"):
         return default(message, category, filename, lineno, file, line)
     text = " ".join(str(message).split())
-    print(f"stcmot: warning: {text}", file=sys.stderr if file is None else file)
+    stream = sys.stderr if file is None else file
+    tq = sys.modules.get("tqdm")
+    if tq is not None and getattr(tq.tqdm, "_instances", None):  # a progress bar is drawn
+        tq.tqdm.write(f"stcmot: warning: {text}", file=stream)  # on its own line, above it
+    else:
+        print(f"stcmot: warning: {text}", file=stream)
 
 
 def _passive_openmp() -> None:
