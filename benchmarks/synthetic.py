@@ -121,15 +121,6 @@ def _test(tmp: Path, ckpt: Path, synth: dict, test_set, track: list[str]) -> dic
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "stcmot" / "assets" / "demo.safetensors"
-HALF = "float16"
-
-
-def write_model_safetensors(net, path: Path, *, dtype: str, notes: dict | None = None) -> Path:
-    import torch
-
-    from stcmot.export import write_model_safetensors as write
-
-    return write(net, path, dtype=getattr(torch, dtype), notes=notes)
 
 
 def _portable_recipe(net) -> None:
@@ -168,9 +159,13 @@ def main() -> int:
     # an exception (here SystemExit) interrupts the wait, so no `stcmot fit` is left behind
     signal.signal(signal.SIGTERM, lambda signum, frame: sys.exit(128 + signum))
 
+    import torch
     from omegaconf import OmegaConf
 
     import stcmot
+    from stcmot.export import write_model_safetensors
+
+    HALF = torch.float16  # the shipped file's weights (fp32 kept where fp16 cannot hold them)
 
     fit_s = None
     if args.run is None:

@@ -34,7 +34,8 @@ def make_figure(ckpt: str, out: Path, *, frames: int = 60, seed: int = 77) -> Pa
     with tempfile.TemporaryDirectory(prefix="stcmot-figure-") as tmp:
         clip = Path(tmp) / "clip"
         synthesize(
-            clip, SynthConfig(sequences=1, frames=frames, size=(512, 320), seed=seed, difficulty=0.3)
+            clip,
+            SynthConfig(sequences=1, frames=frames, size=(512, 320), seed=seed, difficulty=0.3),
         )
         results = Path(tmp) / "results"
         track(str(clip), ckpt=ckpt, out=results, video=True, progress=False)
@@ -52,7 +53,14 @@ def make_figure(ckpt: str, out: Path, *, frames: int = 60, seed: int = 77) -> Pa
     for f in picks:
         tile = images[f - 1].copy()
         cv2.putText(
-            tile, f"frame {f}", (8, 22), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 255), 2, cv2.LINE_AA
+            tile,
+            f"frame {f}",
+            (8, 22),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.6,
+            (255, 255, 255),
+            2,
+            cv2.LINE_AA,
         )
         tiles.append(tile)
     gap = 4

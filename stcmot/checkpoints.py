@@ -462,14 +462,10 @@ SAFETENSORS_FORMAT = 1
 
 
 # models shipped inside the package (``stcmot/assets``), opened by name wherever a checkpoint is
-# asked for: ``stcmot track --ckpt demo``, ``stcmot.load_model("demo")``
-BUNDLED_MODELS = {
-    "demo": (
-        "demo.safetensors",
-        "the synthetic recipe's model trained 12 epochs on synthetic UAV video (benchmarks/"
-        "synthetic.py --write-demo retrains it)",
-    ),
-}
+# asked for: ``stcmot track --ckpt demo``, ``stcmot.load_model("demo")``. ``demo``: the synthetic
+# recipe's model, 12 epochs on synthetic UAV video (``benchmarks/synthetic.py --write-demo``
+# retrains it; how, and what it scores, is in the file's header notes)
+BUNDLED_MODELS = {"demo": "demo.safetensors"}
 
 
 def model_file(path: str | os.PathLike) -> Path:
@@ -483,7 +479,7 @@ def model_file(path: str | os.PathLike) -> Path:
     name = str(path)
     if name not in BUNDLED_MODELS or p.exists():
         return p
-    file = Path(__file__).resolve().parent / "assets" / BUNDLED_MODELS[name][0]
+    file = Path(__file__).resolve().parent / "assets" / BUNDLED_MODELS[name]
     if not file.is_file():
         raise StcmotError(
             f"the bundled model {name!r} is missing from this installation ({file}); reinstall "

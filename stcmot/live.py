@@ -152,6 +152,7 @@ def track_live(
     ``KeyboardInterrupt`` is raised again.
     """
     from stcmot.eval.results import format_results
+    from stcmot.loop import written_boxes
 
     reader = LiveReader(source)
     tracker.reset()
@@ -168,10 +169,7 @@ def track_live(
                 stats.tracked += 1
                 if len(tracks):
                     a = tracks.as_array()  # (M, 8) x1,y1,x2,y2,id,score,class,det_index
-                    cls = a[:, 6].astype(np.int64)
-                    if categories is not None:
-                        cls = categories[cls]
-                    xywh = np.column_stack([a[:, 0], a[:, 1], a[:, 2] - a[:, 0], a[:, 3] - a[:, 1]])
+                    xywh, cls = written_boxes(a[:, :4], a[:, 6], categories)
                     fh.write(
                         format_results(
                             np.full(len(a), f), a[:, 4].astype(np.int64), xywh, a[:, 5], cls, fmt

@@ -42,8 +42,8 @@ class SequenceResult:
     skipped: tuple[int, ...] = ()  # bad frames stepped without detections (--bad-frames skip)
     num_detections: int = 0  # what the model (or the detection file) gave, over all frames
     best_score: float = 0.0  # the highest detection score of the sequence
-    # the detections before tracking (keep_detections): (K, 7) frame, x1, y1, x2, y2, score,
-    # class index
+    # the detections before tracking (keep_detections), as written: (K, 7) frame, left, top,
+    # width, height, score, category
     detections: np.ndarray | None = None
 
     def as_results(self, format: str = "visdrone"):
@@ -140,14 +140,12 @@ def track_source(
     if f == 0 and frame_iter is not None:
         raise DataError("video has no decodable frames", file=src.path)
     r = np.concatenate(rows) if rows else np.zeros((0, 9))
-    cls = r[:, 7].astype(np.int64)
-    if categories is not None and len(cls):
-        cls = categories[cls]
-    xywh = (
-        np.column_stack([r[:, 1], r[:, 2], r[:, 3] - r[:, 1], r[:, 4] - r[:, 2]])
-        if len(r)
-        else np.zeros((0, 4))
-    )
+    xywh, cls = written_boxes(r[:, 1:5], r[:, 7], categories)
+    detections = None
+    if keep_detections:
+        k = np.concatenate(kept) if kept else np.zeros((0, 7))
+        k_xywh, k_cls = written_boxes(k[:, 1:5], k[:, 6], categories)
+        detections = np.column_stack([k[:, 0], k_xywh, k[:, 5], k_cls])
     return SequenceResult(
         src.name,
         r[:, 0].astype(np.int64),
@@ -161,8 +159,18 @@ def track_source(
         tuple(skipped),
         n_dets,
         best,
-        (np.concatenate(kept) if kept else np.zeros((0, 7))) if keep_detections else None,
+        detections,
     )
+
+
+def written_boxes(xyxy: np.ndarray, classes: np.ndarray, categories: np.ndarray | None):
+    """Boxes and classes as result files hold them: (N, 4) ``x1, y1, x2, y2`` to ``left, top,
+    width, height``, and class indices to the data set's categories (when given)."""
+    b = np.asarray(xyxy, dtype=np.float64).reshape(-1, 4)
+    cls = np.asarray(classes).astype(np.int64)
+    if categories is not None and len(cls):
+        cls = categories[cls]
+    return np.concatenate([b[:, :2], b[:, 2:] - b[:, :2]], axis=1), cls
 
 
 def no_tracks_reason(res: SequenceResult, *, with_model: bool) -> str | None:
@@ -355,18 +363,16 @@ def run_tracking(
         )
         if save_detections is not None and res.detections is not None:
             d = res.detections
-            cls = d[:, 6].astype(np.int64)
-            if categories is not None and len(cls):
-                cls = categories[cls]
             write_results(
                 Path(save_detections) / f"{src.name}.txt",
                 d[:, 0].astype(np.int64),
                 np.full(len(d), -1),
-                np.column_stack([d[:, 1], d[:, 2], d[:, 3] - d[:, 1], d[:, 4] - d[:, 2]]),
+                d[:, 1:5],
                 d[:, 5],
-                cls,
+                d[:, 6].astype(np.int64),
                 format="visdrone",
             )
+        codec = None
         if video:
             from stcmot.render import render_sequence
 
@@ -390,7 +396,7 @@ def run_tracking(
             how = f" ({net.describe()})" if hasattr(net, "describe") else ""
             n = len(res.skipped)
             bad = f", {n} bad frame{'s' if n != 1 else ''} skipped" if n else ""
-            shown = f"; video {src.name}.mp4 ({codec})" if video and codec else ""
+            shown = f"; video {src.name}.mp4 ({codec})" if codec else ""
             print(
                 f"{src.name}: {res.num_frames} frames{bad}, {len(np.unique(res.ids))} tracks, "
                 f"{fps:.1f} frames/s{how} -> {target}{shown}",

@@ -4,6 +4,7 @@ browsers play, where the installed OpenCV can write them), a PNG strip of sample
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Iterable
 from pathlib import Path
@@ -72,31 +73,25 @@ VIDEO_CODECS = {
 _CODEC_WORKS: dict[str, bool] = {}
 
 
+@contextlib.contextmanager
 def _quiet_opencv():
-    """OpenCV's and FFmpeg's messages off while a codec is tried (a missing H.264 encoder
-    prints half a dozen error lines before the writer reports that it did not open)."""
-    import contextlib
-
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    """OpenCV's messages off while a codec is tried (a missing H.264 encoder prints half a
+    dozen error lines before the writer reports that it did not open)."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own, read at first use
     import cv2
 
-    @contextlib.contextmanager
-    def quiet():
-        logging = getattr(getattr(cv2, "utils", None), "logging", None)
-        before = logging.getLogLevel() if logging else None
-        if logging:
-            logging.setLogLevel(logging.LOG_LEVEL_SILENT)
-        try:
-            yield
-        finally:
-            if logging:
-                logging.setLogLevel(before)
-
-    return quiet()
+    logging = cv2.utils.logging
+    before = logging.getLogLevel()
+    logging.setLogLevel(logging.LOG_LEVEL_SILENT)
+    try:
+        yield
+    finally:
+        logging.setLogLevel(before)
 
 
 def open_video_writer(path: str | os.PathLike, fps: float, size: tuple[int, int], codec="auto"):
-    """A ``cv2.VideoWriter`` on ``path`` for frames of ``size`` (W, H) and the codec's name.
+    """A ``cv2.VideoWriter`` on ``path`` for frames of ``size`` (W, H) and the codec's key in
+    :data:`VIDEO_CODECS`.
 
     ``codec``: ``auto`` (the first of :data:`VIDEO_CODECS` this OpenCV can write: H.264, else
     VP9, else MPEG-4 Part 2) or one of its keys.
@@ -121,7 +116,7 @@ def open_video_writer(path: str | os.PathLike, fps: float, size: tuple[int, int]
             writer = cv2.VideoWriter(str(path), cv2.CAP_FFMPEG, fourcc, fps, tuple(size))
         _CODEC_WORKS[key] = writer.isOpened()
         if writer.isOpened():
-            return writer, VIDEO_CODECS[key][1]
+            return writer, key
         writer.release()
         Path(path).unlink(missing_ok=True)
     raise StcmotError(
@@ -142,9 +137,9 @@ def check_video_codec(codec: str = "auto") -> str:
     import tempfile
 
     with tempfile.TemporaryDirectory(prefix="stcmot-codec-") as tmp:
-        writer, name = open_video_writer(Path(tmp) / "probe.mp4", 30.0, (64, 64), codec)
+        writer, key = open_video_writer(Path(tmp) / "probe.mp4", 30.0, (64, 64), codec)
         writer.release()
-    return next(k for k, v in VIDEO_CODECS.items() if v[1] == name)
+    return key
 
 
 def _check_video(tmp: Path, target: Path, written: int) -> None:
@@ -210,7 +205,8 @@ def render_sequence(
                     video_path.parent.mkdir(parents=True, exist_ok=True)
                     tmp = video_path.with_name(f".{video_path.stem}.tmp{video_path.suffix}")
                     h, w = img.shape[:2]
-                    writer, used = open_video_writer(tmp, fps, (w, h), codec)
+                    writer, key = open_video_writer(tmp, fps, (w, h), codec)
+                    used = VIDEO_CODECS[key][1]
                     written = 0
                 writer.write(img)
                 written += 1

@@ -181,6 +181,9 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         # a batch trains only the ReID classifiers of the classes (and identities) it holds,
         # so some parameters get no gradient in most steps: DDP must look for them
         trainer_cfg["strategy"] = UNUSED_PARAMETERS_STRATEGY[strategy]
+    # the training line says the network's size; trainer.enable_model_summary=true shows
+    # Lightning's table of modules
+    trainer_cfg.setdefault("enable_model_summary", False)
     plugins = trainer_cfg.pop("plugins", None) or []
     plugins = list(plugins) if isinstance(plugins, (list, tuple)) else [plugins]
     if not any(_is_checkpoint_io(p) for p in plugins):
@@ -192,9 +195,6 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         "callbacks": callbacks,
         "logger": logger,
         "enable_progress_bar": cb.progress_bar != "none",
-        # the training line says the network's size; trainer.enable_model_summary=true shows
-        # Lightning's table of modules
-        "enable_model_summary": trainer_cfg.get("enable_model_summary", False),
         **overrides,
     }
     from lightning.fabric.utilities.exceptions import MisconfigurationException

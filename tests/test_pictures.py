@@ -137,10 +137,13 @@ def test_video_codecs_are_tried_in_order_and_a_wrong_one_is_one_line(tmp_path):
             assert f"--video-codec {key}: this OpenCV cannot write" in exc.message
     assert "mp4v" in works  # every OpenCV build with FFmpeg writes it
     assert check_video_codec("auto") == works[0]
-    writer, name = open_video_writer(tmp_path / "a.mp4", 10.0, (64, 48), "mp4v")
+    writer, key = open_video_writer(tmp_path / "a.mp4", 10.0, (64, 48), "mp4v")
     writer.write(np.zeros((48, 64, 3), np.uint8))
     writer.release()
-    assert name == "MPEG-4 Part 2" and cv2.VideoCapture(str(tmp_path / "a.mp4")).read()[0]
+    assert (
+        VIDEO_CODECS[key][1] == "MPEG-4 Part 2"
+        and cv2.VideoCapture(str(tmp_path / "a.mp4")).read()[0]
+    )
     with pytest.raises(StcmotError, match="--video-codec 'theora': expected auto or one of"):
         check_video_codec("theora")
 

@@ -286,12 +286,23 @@ def test_track_video_outputs(trained, tmp_path, capsys):
     ok, frame = cap.read()
     cap.release()
     assert ok and n == 6 and frame.shape[:2] == (192, 320)
-    assert fourcc in {"h264": ("avc1", "h264"), "vp9": ("vp90", "vp09"), "mp4v": ("fmp4", "mp4v")}[
-        codec
-    ], fourcc
+    assert (
+        fourcc
+        in {"h264": ("avc1", "h264"), "vp9": ("vp90", "vp09"), "mp4v": ("fmp4", "mp4v")}[codec]
+    ), fourcc
     strip = cv2.imread(str(out / "synth_0000_strip.png"))
     assert strip.shape[0] == 192 and strip.shape[1] == 4 * 320
     assert not list(out.glob(".*"))  # no temporary files left
+    # --video-codec names the codec (and implies --video)
+    fast = tmp_path / "fast"
+    args = ["track", "--ckpt", str(run / "checkpoints" / "last.ckpt"), "--no-progress"]
+    assert main([*args, "--source", str(tmp / "data" / "val"), "--out", str(fast),
+                 "--video-codec", "mp4v"]) == 0  # fmt: skip
+    assert "video synth_0000.mp4 (MPEG-4 Part 2)" in capsys.readouterr().err
+    cap = cv2.VideoCapture(str(fast / "synth_0000.mp4"))
+    fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode().lower()
+    cap.release()
+    assert fourcc in ("fmp4", "mp4v"), fourcc
 
 
 def test_saved_detections_track_again_without_the_model(trained, tmp_path, capsys):
@@ -302,7 +313,11 @@ def test_saved_detections_track_again_without_the_model(trained, tmp_path, capsy
 
     tmp, run = trained
     dets, first, again = tmp_path / "dets", tmp_path / "first", tmp_path / "again"
-    common = ["tracker.track_thresh=0.01", "tracker.new_track_thresh=0.01", "tracker.per_class=true"]
+    common = [
+        "tracker.track_thresh=0.01",
+        "tracker.new_track_thresh=0.01",
+        "tracker.per_class=true",
+    ]
     base = ["track", "--no-progress", "--tracker", "bytetrack", "tracker.mode=iou", *common]
     args = [*base, "--ckpt", str(run / "checkpoints" / "last.ckpt"), "--source"]
     assert main([*args, str(tmp / "data" / "val"), "--out", str(first),

@@ -26,7 +26,7 @@ def test_demo_is_the_bundled_file_unless_a_path_of_that_name_exists(tmp_path, mo
 
 def test_a_missing_bundled_model_is_one_line(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
-    monkeypatch.setitem(checkpoints.BUNDLED_MODELS, "demo", ("gone.safetensors", "removed"))
+    monkeypatch.setitem(checkpoints.BUNDLED_MODELS, "demo", "gone.safetensors")
     with pytest.raises(StcmotError, match="the bundled model 'demo' is missing from this"):
         stcmot.load_model("demo")
 
