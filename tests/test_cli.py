@@ -27,6 +27,22 @@ def test_print_recipe_resolved(capsys):
     assert "${" not in out
 
 
+def test_overrides_may_follow_options(capsys):
+    # a later override wins; one after an option still counts
+    code, out, err = run(
+        capsys, "print-recipe", "visdrone", "trainer.max_epochs=5", "--import", "math",
+        "trainer.max_epochs=2", "data.batch_size=3",
+    )
+    assert code == 0, err
+    cfg = yaml.safe_load(out)
+    assert cfg["trainer"]["max_epochs"] == 2 and cfg["data"]["batch_size"] == 3
+    code, out, err = run(capsys, "print-recipe", "visdrone", "a=1", "--bogus", "b=2")
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert "stcmot print-recipe: unrecognized arguments: --bogus b=2" in err
+    code, _, err = run(capsys, "version", "x=1")  # a verb without overrides
+    assert code == 2 and "stcmot version: unrecognized arguments: x=1" in err
+
+
 def test_typo_fails_with_one_line_and_exit_2(capsys, tmp_path):
     code, out, err = run(capsys, "print-recipe", "visdrone", "trainer.max_epoch=2")
     assert code == 2 and out == ""

@@ -91,6 +91,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _parse(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
+    """Parse ``argv``; ``key=value`` overrides may stand anywhere after the verb.
+
+    argparse gives a ``nargs="*"`` positional only its first run of words: in ``stcmot fit
+    a=1 --name x b=2`` the ``b=2`` is left over. Left-over words that are not options join the
+    verb's overrides, in the order given (a later one wins); anything else is an error."""
+    args, extra = parser.parse_known_args(argv)
+    if not extra:
+        return args
+    if hasattr(args, "overrides") and not any(e.startswith("-") for e in extra):
+        args.overrides = [*(args.overrides or []), *extra]
+        return args
+    prog = f"stcmot {args.verb}" if getattr(args, "verb", None) else "stcmot"
+    raise StcmotError(f"{prog}: unrecognized arguments: {' '.join(extra)} (see {prog} --help)")
+
+
 def _show_warning(default, message, category, filename, lineno, file=None, line=None):
     """stcmot's own warnings as one ``stcmot: warning: ...`` line; others as Python shows them."""
     if not category.__module__.startswith("stcmot"):
@@ -172,7 +188,7 @@ def _main(argv: Sequence[str] | None) -> int:
         if not argv:
             parser.print_help()
             return 0
-        args = parser.parse_args(argv)
+        args = _parse(parser, argv)
         if args.verb is None:
             parser.print_help()
             return 0
