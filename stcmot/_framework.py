@@ -5,8 +5,8 @@ Lightning's advertisement of its cloud logger, its list of accelerators (GPU, TP
 available) and its mixed-precision line (stcmot's training line says the precision and the
 device), the model summary's note that it cannot size a
 bf16 model, torch's deprecation of ``LeafSpec`` that Lightning itself still triggers, the
-logging-interval note of a short run and the empty-validation note of a fit without a
-validation split.
+logging-interval note of a short run, the empty-validation note of a fit without a
+validation split and DDP's note on channels_last gradient strides.
 :func:`quiet` filters exactly those (by message), once per process.
 """
 
@@ -52,9 +52,12 @@ def quiet() -> None:
     )
     # a short run (fewer batches than log_every_n_steps: the epoch's mean is logged anyway)
     # and a fit without a validation split (its empty validation loader list)
+    # and DDP's note on channels_last weights (the layout stcmot trains in): their gradients
+    # are copied into its buckets, which costs a copy per step, not correctness
     for message in (
         r"The number of training batches \(\d+\) is smaller than the logging interval",
         r"Total length of `.*` across ranks is zero",
+        r"Grad strides do not match bucket view strides",
     ):
         warnings.filterwarnings("ignore", message=message)
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.fabric.utilities.rank_zero"):

@@ -83,13 +83,6 @@ def out_of_memory_hint(cfg, stage: str):
         ) from None
 
 
-# Lightning's names for DDP that finds the parameters a step did not use
-UNUSED_PARAMETERS_STRATEGY = {
-    "ddp": "ddp_find_unused_parameters_true",
-    "ddp_spawn": "ddp_spawn_find_unused_parameters_true",
-}
-
-
 def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), **overrides: Any):
     """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``
     (``fitting``: the training-only ones too, the weight average of ``optim.ema_decay``), and
@@ -176,11 +169,6 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         if trainer_cfg["precision"] == "auto":
             said = f"trainer.precision auto: {chosen} on this machine"
         trainer_cfg["precision"] = chosen
-    strategy = trainer_cfg.get("strategy")
-    if isinstance(strategy, str) and strategy in UNUSED_PARAMETERS_STRATEGY:
-        # a batch trains only the ReID classifiers of the classes (and identities) it holds,
-        # so some parameters get no gradient in most steps: DDP must look for them
-        trainer_cfg["strategy"] = UNUSED_PARAMETERS_STRATEGY[strategy]
     # the training line says the network's size; trainer.enable_model_summary=true shows
     # Lightning's table of modules
     trainer_cfg.setdefault("enable_model_summary", False)
@@ -206,11 +194,23 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
         # accelerator whose package is not installed (tpu without torch_xla)
         text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise StcmotError(f"Lightning refused these settings: {text}", field="trainer") from exc
+    _find_unused_parameters(trainer.strategy)
     if said:  # once the settings are accepted
         from lightning.pytorch.utilities import rank_zero_info
 
         rank_zero_info(said)
     return trainer
+
+
+def _find_unused_parameters(strategy) -> None:
+    """Let DDP look for the parameters a step did not use, whichever way it was chosen
+    (``strategy: ddp``, ``ddp_spawn``, or ``auto`` with several devices): a batch trains only
+    the ReID classifiers of the classes it holds, so without it the first batch that lacks a
+    class stops the fit. An explicit ``ddp_find_unused_parameters_false`` is kept."""
+    from lightning.pytorch.strategies import DDPStrategy
+
+    if isinstance(strategy, DDPStrategy):
+        strategy._ddp_kwargs.setdefault("find_unused_parameters", True)
 
 
 def _device_name(trainer) -> str:
@@ -308,6 +308,11 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
             net, composed = build_described(described), True
     if net is None and module is None:
         net = build_network(recipe["model"], recipe["data"]["input_size"])  # model errors first
+    init_state = None
+    if init:  # a training checkpoint or a .safetensors model file: read before the data
+        from stcmot.checkpoints import read_model_file
+
+        init_state = read_model_file(init)[1]
     dm = PairDataModule.from_recipe(cfg)
     dm.prepare_data()
     dm.setup("fit")
@@ -320,18 +325,21 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
             f"the module was built for {list(module.hparams['num_ids'])} identities per class, "
             f"the training split has {dm.num_ids}: build it with num_ids=dm.num_ids"
         )
-    if init:  # a training checkpoint or a .safetensors model file
-        from stcmot.checkpoints import read_model_file
-
-        module.net.load_state_dict(read_model_file(init)[1], strict=False)
+    if init_state is not None:
+        module.net.load_state_dict(init_state, strict=False)
     made_here = run_dir is None
     if run_dir is None:
+        root = Path(cfg.run.root)
+        fresh = [d for d in (root / "fit", root) if not d.exists()]  # innermost first
         run_dir = start_run(cfg, "fit", name)
     try:  # Lightning's own checks of the trainer settings, before anything is said or written
         trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
     except StcmotError:
-        if made_here:  # a refused fit leaves no run folder behind
+        if made_here:  # a refused fit leaves no run folder behind, nor the folders made for it
             shutil.rmtree(run_dir, ignore_errors=True)
+            for d in fresh:
+                with contextlib.suppress(OSError):
+                    d.rmdir()
         raise
     if os.environ.get("LOCAL_RANK", "0") == "0":
         size = sum(p.numel() for p in module.net.parameters()) / 1e6

@@ -1,6 +1,6 @@
 """A multi-process fit on the CPU: 2 processes, DDP over gloo (Lightning launches the second
 one), trains, validates (tracking included) and checkpoints once, and resumes with the same
-two processes."""
+two processes; DDP looks for unused parameters however it was chosen."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import os
 import subprocess
 import sys
 
+import pytest
 import torch
 
 TINY = [
@@ -41,7 +42,7 @@ def _stcmot(cwd, *args):
 
 def test_two_process_fit_trains_checkpoints_and_resumes(tmp_path):
     data = [f"data.train={tmp_path}/data/train", f"data.val={tmp_path}/data/val"]
-    ddp = ["trainer.accelerator=cpu", "trainer.devices=2", "trainer.strategy=ddp"]
+    ddp = ["trainer.accelerator=cpu", "trainer.devices=2"]  # strategy auto: DDP
     fit = _stcmot(
         tmp_path,
         "fit",
@@ -71,3 +72,36 @@ def test_two_process_fit_trains_checkpoints_and_resumes(tmp_path):
     w0, w1 = first["state_dict"], second["state_dict"]
     assert any(not torch.equal(w0[k], w1[k]) for k in w0 if w0[k].is_floating_point())
     assert all(torch.isfinite(v).all() for v in w1.values() if v.is_floating_point())
+
+
+@pytest.mark.parametrize(
+    ("strategy", "devices", "finds"),
+    [
+        ("auto", 2, True),  # Lightning picks DDP for several devices
+        ("ddp", 2, True),
+        ("ddp_spawn", 2, True),
+        ("ddp_find_unused_parameters_false", 2, False),  # the user's explicit choice is kept
+        ("auto", 1, None),  # one process: no DDP at all
+    ],
+)
+def test_ddp_finds_the_parameters_a_batch_did_not_use(tmp_path, strategy, devices, finds):
+    """A batch trains only the ReID classifiers of the classes it holds; DDP without
+    find_unused_parameters stops at the first batch that lacks one (seen with three CPU
+    processes on the synthetic recipe), so every DDP strategy stcmot builds looks for them."""
+    from lightning.pytorch.strategies import DDPStrategy
+
+    from stcmot.config import TRAINING_PLUGINS, load_recipe
+    from stcmot.train import make_trainer
+
+    cfg = load_recipe(
+        "synthetic",
+        [*TINY, "trainer.accelerator=cpu", f"trainer.devices={devices}",
+         f"trainer.strategy={strategy}", f"run.root={tmp_path}"],
+        plugins=TRAINING_PLUGINS,
+    )  # fmt: skip
+    trainer = make_trainer(cfg, tmp_path / "run", fitting=True)
+    if finds is None:
+        assert not isinstance(trainer.strategy, DDPStrategy)
+    else:
+        assert isinstance(trainer.strategy, DDPStrategy) and trainer.num_devices == devices
+        assert trainer.strategy._ddp_kwargs["find_unused_parameters"] is finds

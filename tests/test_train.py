@@ -44,6 +44,18 @@ def trained(tmp_path_factory):
     return tmp, tmp / "runs" / "fit" / "synthetic"
 
 
+def test_a_refused_fit_leaves_nothing_behind(tmp_path, capsys):
+    """A starting checkpoint that is not there fails before the data set is written; settings
+    Lightning refuses leave neither the run folder nor the runs/ folders made for it."""
+    assert main(_args(tmp_path, "--ckpt", str(tmp_path / "missing.ckpt"))) == 2
+    assert "missing.ckpt: checkpoint not found" in capsys.readouterr().err
+    assert sorted(tmp_path.iterdir()) == []
+    assert main(_args(tmp_path, "trainer.strategy=bogus")) == 2
+    err = capsys.readouterr().err
+    assert "stcmot: error: trainer: Lightning refused these settings" in err
+    assert not (tmp_path / "runs").exists() and (tmp_path / "data" / "train").is_dir()
+
+
 def test_validation_logs_torchmetrics_detection_scores(trained):
     _, run = trained
     rows = list(csv.DictReader(open(run / "logs" / "version_0" / "metrics.csv")))
