@@ -32,7 +32,7 @@ def test_overrides_may_follow_options(capsys):
     code, out, err = run(
         capsys, "print-recipe", "visdrone", "trainer.max_epochs=5", "--import", "math",
         "trainer.max_epochs=2", "data.batch_size=3",
-    )
+    )  # fmt: skip
     assert code == 0, err
     cfg = yaml.safe_load(out)
     assert cfg["trainer"]["max_epochs"] == 2 and cfg["data"]["batch_size"] == 3
