@@ -286,15 +286,17 @@ def track(
     from stcmot.checkpoints import trusted
 
     with trusted(trust):
-        return _track(
-            source, detections, ckpt, recipe, overrides, tracker, out, name, format, video,
-            resume, overwrite, progress, onnx, device, precision, workers, compile, bad_frames,
-            save_detections,
+        return _track(  # by keyword: twenty arguments cannot be given in the wrong order
+            source=source, detections=detections, ckpt=ckpt, recipe=recipe, overrides=overrides,
+            tracker=tracker, out=out, name=name, format=format, video=video, resume=resume,
+            overwrite=overwrite, progress=progress, onnx=onnx, device=device, precision=precision,
+            workers=workers, compile=compile, bad_frames=bad_frames,
+            save_detections=save_detections,
         )  # fmt: skip
 
 
 def _track(
-    source, detections, ckpt, recipe, overrides, tracker, out, name, format, video, resume,
+    *, source, detections, ckpt, recipe, overrides, tracker, out, name, format, video, resume,
     overwrite, progress, onnx, device, precision, workers, compile, bad_frames, save_detections,
 ) -> Path | None:  # fmt: skip
     from stcmot.checkpoints import is_trusted
