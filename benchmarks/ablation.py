@@ -88,9 +88,12 @@ ARMS = {
     "tdrm-cos": "synthetic-tdrm-cos",
     "tebm-b4": "synthetic-tebm-b4",
     "fairmot-b4": "synthetic-fairmot-b4",
+    # trained on transient degradation too (the data frame t-1 should help on), and their base
+    "fairmot-tr": "synthetic-fairmot-tr",
+    "tdrm-cos-tr": "synthetic-tdrm-cos-tr",
 }
 TABLE_II = ("fairmot", "tebm", "tdrm", "stcmot")  # the study's arms by default
-BASELINE = "fairmot"
+BASELINE = "fairmot"  # what the report pairs every arm with (--baseline: another)
 METRICS = ("MOTA", "IDF1", "HOTA", "IDSW")
 DIAGNOSTICS = ("DetA", "AssA", "Recall", "Precision")  # where a MOTA / IDF1 change comes from
 SMALL_CLASS = "pedestrian"  # the synthetic generator's smallest Task 4b class: 4.5 x 10 px
@@ -499,7 +502,7 @@ def _metric(doc: dict, test: str, metric: str, cls: str | None = None) -> float 
     return None if value is None else float(value)
 
 
-def report(docs: list[dict], arms: list[str]) -> str:
+def report(docs: list[dict], arms: list[str], baseline: str = BASELINE) -> str:
     if not docs:
         return "no scored runs yet"
     by_arm: dict[str, dict[int, dict]] = {}
@@ -525,12 +528,16 @@ def report(docs: list[dict], arms: list[str]) -> str:
     ]
     for test in tests:
         described = next(d["tests"][test]["set"] for d in docs if test in d["tests"])
-        lines += _arm_tables(by_arm, arms, test, METRICS, f"{test} ({described})", test)
+        lines += _arm_tables(
+            by_arm, arms, test, METRICS, f"{test} ({described})", test, baseline=baseline
+        )
         both = f"{test}, detection vs association"
-        lines += _arm_tables(by_arm, arms, test, DIAGNOSTICS, both, both)
+        lines += _arm_tables(by_arm, arms, test, DIAGNOSTICS, both, both, baseline=baseline)
         if any(SMALL_CLASS in d["tests"].get(test, {}).get("per_class", {}) for d in docs):
             small = f"{test}, small objects ({SMALL_CLASS})"
-            lines += _arm_tables(by_arm, arms, test, METRICS, small, small, cls=SMALL_CLASS)
+            lines += _arm_tables(
+                by_arm, arms, test, METRICS, small, small, cls=SMALL_CLASS, baseline=baseline
+            )
         classes = list(
             dict.fromkeys(
                 c for d in docs if test in d["tests"] for c in d["tests"][test]["per_class"]
@@ -552,10 +559,17 @@ def report(docs: list[dict], arms: list[str]) -> str:
 
 
 def _arm_tables(
-    by_arm, arms, test: str, metrics, title: str, paired_title: str, cls: str | None = None
+    by_arm,
+    arms,
+    test: str,
+    metrics,
+    title: str,
+    paired_title: str,
+    cls: str | None = None,
+    baseline: str = BASELINE,
 ) -> list[str]:
     """Mean ± sd of ``metrics`` per arm (``## <title>: mean ± sd``), then each arm's paired
-    difference to the baseline (``## <paired_title>: paired difference to ...``); of class
+    difference to ``baseline`` (``## <paired_title>: paired difference to ...``); of class
     ``cls`` only when given."""
     rows = []
     for arm in arms:
@@ -566,17 +580,17 @@ def _arm_tables(
             + [mean_sd([_metric(d, test, m, cls) for d in runs.values()]) for m in metrics]
         )
     out = [table(["arm", "seeds", *metrics], rows, f"## {title}: mean ± sd")]
-    if BASELINE not in by_arm:
+    if baseline not in by_arm:
         return out
     rows = []
     for arm in arms:
-        if arm == BASELINE:
+        if arm == baseline:
             continue
         rows.append(
             [arm]
             + [
                 paired(
-                    {s: _metric(d, test, m, cls) for s, d in by_arm[BASELINE].items()},
+                    {s: _metric(d, test, m, cls) for s, d in by_arm[baseline].items()},
                     {s: _metric(d, test, m, cls) for s, d in by_arm[arm].items()},
                 )
                 for m in metrics
@@ -587,7 +601,7 @@ def _arm_tables(
             table(
                 ["arm", *(f"Δ{m}" for m in metrics)],
                 rows,
-                f"## {paired_title}: paired difference to {BASELINE} (mean [95 % CI], seeds "
+                f"## {paired_title}: paired difference to {baseline} (mean [95 % CI], seeds "
                 "paired)",
             )
         )
@@ -672,6 +686,13 @@ def parse_args(argv=None) -> argparse.Namespace:
         "folder (1; on a 2-core host, 2 gave 1.3x the throughput of 1)",
     )
     p.add_argument("--report", action="store_true", help="only print the table of scored runs")
+    p.add_argument(
+        "--baseline",
+        choices=list(ARMS),
+        default=BASELINE,
+        help=f"the arm the report pairs the others with, seed for seed ({BASELINE}; fairmot-b4 "
+        "for the batch regime, fairmot-tr for the transient-trained arms)",
+    )
     return p.parse_args(argv)
 
 
@@ -687,7 +708,7 @@ def main(argv=None) -> int:
     arms = args.arms or list(ARMS)
     docs = [d for d in load_scores(args.results / args.schedule) if d["arm"] in arms]
     print(conditions())
-    print(report(docs, arms))
+    print(report(docs, arms, args.baseline))
     return 0
 
 

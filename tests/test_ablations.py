@@ -111,3 +111,31 @@ def test_synthetic_arms_differ_only_in_the_temporal_heads(recipe):
     if net.tebm is not None:
         assert net.tebm.variant == ("paper" if recipe.endswith("-paper") else "official")
         assert (net.tebm.W is None) == recipe.endswith("-psi")
+
+
+@pytest.mark.parametrize(
+    ("recipe", "base"),
+    [
+        ("synthetic-fairmot-tr", "synthetic-fairmot"),
+        ("synthetic-tdrm-cos-tr", "synthetic-tdrm-cos"),
+    ],
+)
+def test_transient_trained_arms_differ_only_in_their_training_data(recipe, base):
+    """The transient-trained arms are their base arm with transient degradation in the
+    training (and validation) data, written to folders of their own so that the other arms'
+    cached data sets are not regenerated under them."""
+    from omegaconf import OmegaConf
+
+    arm = OmegaConf.to_container(load_recipe(recipe), resolve=True)
+    ref = OmegaConf.to_container(load_recipe(base), resolve=True)
+    assert arm["data"]["synth"]["transient_fraction"] == 0.3
+    assert ref["data"]["synth"].get("transient_fraction", 0.0) == 0.0  # the generator's default
+    for split in ("train", "val"):
+        assert arm["data"][split] != ref["data"][split]
+        assert arm["data"][split].endswith(f"synthetic-transient/{split}")
+    for cfg in (arm, ref):
+        cfg.pop("name")
+        for key in ("train", "val"):
+            cfg["data"].pop(key)
+        cfg["data"]["synth"].pop("transient_fraction", None)
+    assert arm == ref
