@@ -259,9 +259,9 @@ def project_embeddings(embeddings: np.ndarray, method: str = "auto") -> tuple[np
         except ImportError:
             if method == "tsne":
                 raise
-    x = x - x.mean(0)
-    if len(x) < 2:
+    if len(x) < 2:  # nothing to project (a model that found nothing): no mean of nothing
         return np.zeros((len(x), 2)), "PCA"
+    x = x - x.mean(0)
     _, _, vt = np.linalg.svd(x, full_matrices=False)
     return x @ vt[:2].T, "PCA"
 

@@ -370,6 +370,14 @@ def test_embedding_projection(tmp_path):
     )
     assert embedding_plot(emb, ids, tmp_path / "e.png", method="pca") == "PCA"
     assert cv2.imread(str(tmp_path / "e.png")).shape == (640, 640, 3)
+    # nothing detected, or one embedding: no points to spread, and no numpy warning about it
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for n in (0, 1):
+            pts, name = project_embeddings(np.zeros((n, 16)), "pca")
+            assert name == "PCA" and pts.shape == (n, 2) and not pts.any()
 
 
 def test_export_onnx_matches_pytorch(trained, tmp_path, capsys):
