@@ -416,8 +416,16 @@ def read_marker(out: str | os.PathLike) -> dict | None:
     return facts
 
 
+def _in_flight(name: str) -> bool:
+    """The generator's own working files: its lock, its temporary folder, and its marker
+    while another process writes it (``atomic_write``'s ``.synth.json.*.tmp``)."""
+    return name in (_LOCK, _TMP) or (name.startswith(f".{MARKER}.") and name.endswith(".tmp"))
+
+
 def _has_content(out: Path) -> bool:
-    return out.is_dir() and any(p.name not in (_LOCK, _TMP) for p in out.iterdir())
+    # a folder another process has just begun (its marker not yet in place) is not someone
+    # else's data: the check before the lock must not refuse it
+    return out.is_dir() and any(not _in_flight(p.name) for p in out.iterdir())
 
 
 def check_owned(out: str | os.PathLike, *, what: str | None = None) -> None:

@@ -463,6 +463,36 @@ def test_ensure_synthesized_waits_while_another_holder_has_the_lock(tmp_path, ca
     assert "waiting for another process that is writing" in capsys.readouterr().err
 
 
+def test_a_folder_whose_marker_is_being_written_is_waited_for_not_refused(tmp_path, capsys):
+    """The moment two parallel fits met (seen in the ablation): the first holds the lock and is
+    writing synth.json (its temporary file is there, the marker is not yet); the second must
+    wait for it, not refuse the folder as someone else's data."""
+    import threading
+
+    from stcmot._io import exclusive_lock
+    from stcmot.synth import check_owned, ensure_synthesized
+
+    root = tmp_path / "val"
+    config = SynthConfig(sequences=1, frames=2, size=(96, 64))
+    result = []
+    with exclusive_lock(root / ".synth-lock"):
+        (root / ".synth.json.k2j4x.tmp").write_text("{")  # atomic_write's file, mid-write
+        check_owned(root, what="data.val")  # not refused
+        worker = threading.Thread(
+            target=lambda: result.append(ensure_synthesized(root, config, what="data.val"))
+        )
+        worker.start()
+        worker.join(timeout=1.0)
+        assert worker.is_alive() and not result  # waits for the writer
+        (root / ".synth.json.k2j4x.tmp").unlink()  # the writer gave up: the folder is empty
+    worker.join(timeout=60)
+    assert result == [True] and (root / "synth.json").is_file()
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / ".notes.tmp").write_text("x")  # someone's file is still refused
+    with pytest.raises(StcmotError, match="holds files stcmot synth did not write"):
+        check_owned(tmp_path / "mine", what="data.val")
+
+
 # -- transient degradation ----------------------------------------------------------------------
 def _sharpness(img: np.ndarray) -> float:
     return float(cv2.Laplacian(cv2.cvtColor(img, cv2.COLOR_BGR2GRAY), cv2.CV_32F).var())
