@@ -83,6 +83,31 @@ def out_of_memory_hint(cfg, stage: str):
         ) from None
 
 
+@contextlib.contextmanager
+def lightning_refusals(trainer, stage: str):
+    """Turn a setting Lightning refuses only once ``fit`` or ``validate`` has begun (for
+    example ``trainer.val_check_interval`` above the epoch's batches) into a one-line
+    :class:`StcmotError` naming ``trainer``. Only ``ValueError`` and Lightning's
+    ``MisconfigurationException`` raised by Lightning's own code before the first training
+    step count: an error from stcmot, torch or the user's code, or one after training began,
+    stays what it is."""
+    from lightning.fabric.utilities.exceptions import MisconfigurationException
+
+    try:
+        yield
+    except (ValueError, MisconfigurationException) as exc:
+        tb = exc.__traceback__
+        while tb.tb_next is not None:  # the frame that raised it
+            tb = tb.tb_next
+        where = Path(tb.tb_frame.f_code.co_filename).parts
+        if "lightning" not in where or "stcmot" in where or trainer.global_step > 0:
+            raise
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise StcmotError(
+            f"Lightning refused these settings when {stage} began: {text}", field="trainer"
+        ) from exc
+
+
 def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), **overrides: Any):
     """``lightning.Trainer(**cfg.trainer)`` with stcmot's callbacks and logger in ``run_dir``
     (``fitting``: the training-only ones too, the weight average of ``optim.ema_decay``), and
@@ -327,19 +352,23 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
         )
     if init_state is not None:
         module.net.load_state_dict(init_state, strict=False)
-    made_here = run_dir is None
+    made_here, fresh = run_dir is None, []
     if run_dir is None:
         root = Path(cfg.run.root)
         fresh = [d for d in (root / "fit", root) if not d.exists()]  # innermost first
         run_dir = start_run(cfg, "fit", name)
-    try:  # Lightning's own checks of the trainer settings, before anything is said or written
-        trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
-    except StcmotError:
-        if made_here:  # a refused fit leaves no run folder behind, nor the folders made for it
+
+    def remove_run() -> None:  # a refused fit leaves no run folder behind, nor those made for it
+        if made_here and os.environ.get("LOCAL_RANK", "0") == "0":
             shutil.rmtree(run_dir, ignore_errors=True)
             for d in fresh:
                 with contextlib.suppress(OSError):
                     d.rmdir()
+
+    try:  # Lightning's own checks of the trainer settings, before anything is said or written
+        trainer = make_trainer(cfg, run_dir, fitting=True, extra_callbacks=callbacks)
+    except StcmotError:
+        remove_run()
         raise
     if os.environ.get("LOCAL_RANK", "0") == "0":
         size = sum(p.numel() for p in module.net.parameters()) / 1e6
@@ -358,7 +387,7 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
     previous = os.environ.get(RUN_DIR_ENV)
     os.environ[RUN_DIR_ENV] = str(run_dir)  # inherited by DDP child processes
     try:
-        with out_of_memory_hint(cfg, "fit"):
+        with out_of_memory_hint(cfg, "fit"), lightning_refusals(trainer, "fit"):
             from stcmot.checkpoints import is_trusted
 
             trainer.fit(
@@ -367,6 +396,10 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
                 ckpt_path=str(ckpt_path) if ckpt_path else None,
                 weights_only=not is_trusted(),  # the resumed file: no code from it
             )
+    except StcmotError:
+        if trainer.global_step == 0:  # refused (or out of memory) before the first step
+            remove_run()
+        raise
     finally:
         if previous is None:
             os.environ.pop(RUN_DIR_ENV, None)
@@ -449,6 +482,10 @@ def evaluate(cfg, stage: str, ckpt: str, name: str | None = None) -> Path:
     module.load_state_dict(saved["state_dict"])
     run_dir = start_run(cfg, stage, name)
     trainer = make_trainer(cfg, run_dir)
-    with out_of_memory_hint(cfg, stage):
-        trainer.validate(module, datamodule=dm)
+    try:
+        with out_of_memory_hint(cfg, stage), lightning_refusals(trainer, stage):
+            trainer.validate(module, datamodule=dm)
+    except StcmotError:
+        shutil.rmtree(run_dir, ignore_errors=True)  # nothing of a refused run is kept
+        raise
     return run_dir

@@ -54,6 +54,43 @@ def test_a_refused_fit_leaves_nothing_behind(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "stcmot: error: trainer: Lightning refused these settings" in err
     assert not (tmp_path / "runs").exists() and (tmp_path / "data" / "train").is_dir()
+    # one Lightning checks only once the fit has begun: the same one line, nothing left
+    assert main(_args(tmp_path, "trainer.val_check_interval=1000")) == 2
+    err = capsys.readouterr().err.splitlines()
+    refused = [line for line in err if line.startswith("stcmot: error: ")]
+    assert len(refused) == 1 and refused[0].startswith(
+        "stcmot: error: trainer: Lightning refused these settings when fit began: "
+        "`val_check_interval` (1000) must be less than or equal to the number of the training "
+        "batches (2)."
+    )  # (Lightning's words after that differ between its versions)
+    assert not any("Traceback" in line for line in err)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_lightning_refusals_convert_only_lightnings_own_errors_before_training():
+    """The origin decides: a ValueError raised by code under a ``lightning`` package before
+    the first step becomes one line naming ``trainer``; one from anywhere else, or after
+    training began, is left as it is (a bug stays a traceback)."""
+    from types import SimpleNamespace
+
+    from stcmot.train import lightning_refusals
+
+    def raiser(path):
+        scope = {}
+        exec(compile("def fail():\n    raise ValueError('bad  setting')\n", path, "exec"), scope)
+        return scope["fail"]
+
+    lightning = raiser("/site-packages/lightning/pytorch/loops/fit_loop.py")
+    other = raiser("/site-packages/torch/nn/modules/conv.py")
+    fresh, trained = SimpleNamespace(global_step=0), SimpleNamespace(global_step=5)
+    with pytest.raises(StcmotError) as refused, lightning_refusals(fresh, "fit"):
+        lightning()
+    assert refused.value.one_line() == (
+        "trainer: Lightning refused these settings when fit began: bad setting"
+    )
+    for trainer, fail in ((fresh, other), (trained, lightning)):
+        with pytest.raises(ValueError), lightning_refusals(trainer, "fit"):
+            fail()
 
 
 def test_validation_logs_torchmetrics_detection_scores(trained):
