@@ -467,7 +467,7 @@ def report(docs: list[dict]) -> str:
         key=lambda t: known.index(t) if t in known else len(known),
     )
     commits = sorted({d["commit"][:10] + ("+dirty" if d.get("dirty") else "") for d in docs})
-    lines = [f"# probe code commit(s): {', '.join(commits)}"]
+    lines = [f"# probe code commit(s): {', '.join(commits)}", *_summary(by_arm, arms, tests)]
     for test in tests:
         rows = []
         for arm in arms:
@@ -512,6 +512,64 @@ def report(docs: list[dict]) -> str:
                 table(["as trained", *arms], stat_rows, f"## {test}: what the heads compute")
             )
     return "\n".join(lines)
+
+
+def _summary(by_arm: dict, arms: list[str], tests: list[str]) -> list[str]:
+    """The question in two tables, one row per arm with a temporal head: how much the tracking
+    loses when frame t-1 is taken away (frame t as its own t-1, paired over the seeds), and
+    whether the heads' parts are alive (TEBM: how far frame t-1 moves the embedding; TDRM: the
+    share of MAX-CSAM's gates that are saturated)."""
+    temporal = [
+        a for a in arms if any("no temporal" in d["interventions"] for d in by_arm[a].values())
+    ]
+    if not temporal:
+        return []
+    rows = []
+    for arm in temporal:
+        runs = by_arm[arm]
+        cells = []
+        for test in tests:
+            base = {s: d["interventions"]["as trained"].get(test, {}) for s, d in runs.items()}
+            off = {
+                s: d["interventions"].get("no temporal", {}).get(test, {}) for s, d in runs.items()
+            }
+            pairs = [
+                ablation.paired(
+                    {s: v.get(m) for s, v in base.items() if v},
+                    {s: v.get(m) for s, v in off.items() if v},
+                )
+                for m in ("MOTA", "IDF1")
+            ]
+            scored = sum(bool(v) for v in off.values())
+            cells.append(f"{pairs[0]} / {pairs[1]}" if scored else "-")
+        rows.append([arm, len(runs), *cells])
+    out = [
+        table(
+            ["arm", "seeds", *tests],
+            rows,
+            "## Does frame t-1 reach the result? 'no temporal' (frame t as its own t-1) minus as "
+            "trained, ΔMOTA / ΔIDF1 (mean [95 % CI] over seeds)",
+        )
+    ]
+    keys = (
+        ("tebm_temporal_cos", "TEBM embedding 1 - cos to no temporal"),
+        ("tebm_ws_abs", "TEBM mean |W_s|"),
+        ("tdrm_spatial_saturated", "TDRM spatial gates saturated (share)"),
+        ("tdrm_channel_saturated", "TDRM channel gates saturated (share)"),
+        ("tdrm_mhat_effect", "TDRM correlation's share of the refinement"),
+    )
+    first = tests[0]
+    rows = []
+    for arm in temporal:
+        cells = []
+        for key, _ in keys:
+            values = [d["stats"].get(first, {}).get(key) for d in by_arm[arm].values()]
+            cells.append(_stat([v for v in values if v is not None]))
+        rows.append([arm, *cells])
+    out.append(
+        table(["arm", *(label for _, label in keys)], rows, f"## Are the heads alive? ({first})")
+    )
+    return out
 
 
 def _stat(values: list[float]) -> str:

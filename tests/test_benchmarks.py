@@ -527,6 +527,14 @@ def test_ablation_tiny(tmp_path):
         )
     ]
     assert "## 8-scene: what the heads compute" in out
+    # the summary: one row per arm with a temporal head, its no-temporal difference from
+    # the per-set table above
+    reach = rows(out, "## Does frame t-1 reach the result?")
+    no_temporal = next(r for r in body if r[2] == "no temporal")
+    assert [r[:2] for r in reach] == [["stcmot", "1"]]
+    assert reach[0][2] == f"{no_temporal[3]} / {no_temporal[4]}"
+    alive = rows(out, "## Are the heads alive? (8-scene)")
+    assert alive[0][0] == "stcmot" and all(c != "-" for c in alive[0][1:])
 
 
 def test_backends_tiny(tmp_path):
