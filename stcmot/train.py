@@ -408,11 +408,13 @@ def _fit(cfg, resume, name, init, overrides, net, module, callbacks) -> Path:
     if skipped and trainer.is_global_zero:
         from stcmot.data.check import skipped_line
 
-        print(
-            f"stcmot: trained without {skipped_line(skipped).replace(' skipped', '')}: "
-            f"listed in {run_dir / 'bad_frames.txt'}",
-            file=sys.stderr,
-        )
+        verbs = {"train": "trained", "val": "validated"}
+        went = [
+            f"{verbs.get(split, split)} without {skipped_line(bad).replace(' skipped', '')}"
+            for split, bad in dm.bad_frames.items()
+            if bad
+        ]
+        print(f"stcmot: {', '.join(went)}: listed in {run_dir / 'bad_frames.txt'}", file=sys.stderr)
     return run_dir
 
 

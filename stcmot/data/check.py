@@ -122,7 +122,7 @@ def skipped_line(bad: list[BadFrame]) -> str:
     """``3 bad frames skipped in 2 sequences (2 missing, 1 truncated)``."""
     kinds = Counter(b.kind for b in bad)
     detail = ", ".join(f"{n} {k}" for k, n in sorted(kinds.items()))
-    seqs = len({b.sequence for b in bad})
+    seqs = len({b.path.parent for b in bad})  # a sequence's folder: two splits' synth_0000 are two
     return (
         f"{len(bad)} bad frame{'s' if len(bad) != 1 else ''} skipped in {seqs} "
         f"sequence{'s' if seqs != 1 else ''} ({detail})"

@@ -157,6 +157,18 @@ def test_datamodule_refuses_a_bad_frame_at_setup(eight):
     )
 
 
+def test_the_skipped_line_counts_sequences_by_folder(tmp_path):
+    """Two splits each with a ``synth_0000``: two sequences, not one."""
+    from stcmot.data.check import BadFrame, skipped_line
+
+    bad = [
+        BadFrame("synth_0000", 2, tmp_path / "train/sequences/synth_0000/0000002.jpg", "missing"),
+        BadFrame("synth_0000", 5, tmp_path / "train/sequences/synth_0000/0000005.jpg", "missing"),
+        BadFrame("synth_0000", 3, tmp_path / "val/sequences/synth_0000/0000003.jpg", "missing"),
+    ]
+    assert skipped_line(bad) == "3 bad frames skipped in 2 sequences (3 missing)"
+
+
 def test_datamodule_skips_bad_frames_as_t_and_t_minus_1(eight, capsys):
     _cut(_frame(eight, 4))
     _frame(eight, 6).unlink()
@@ -219,9 +231,11 @@ def test_fit_refuses_then_skips_and_lists_the_frames(eight, tmp_path, capsys):
     run = tmp_path / "runs" / "fit" / "synthetic"
     listed = (run / "bad_frames.txt").read_text().splitlines()
     assert listed == [f"{path}: sequence {SEQ} frame 5: " + check_image_file(path)]
-    assert any(
-        "trained without 1 bad frame in 1 sequence (1 truncated): listed in" in line for line in err
-    ), err
+    went = (  # the validation split is the same folder: both say so
+        "trained without 1 bad frame in 1 sequence (1 truncated), "
+        "validated without 1 bad frame in 1 sequence (1 truncated): listed in"
+    )
+    assert any(went in line for line in err), err
     assert (run / "checkpoints" / "last.ckpt").is_file()
 
 
