@@ -99,6 +99,10 @@ DIAGNOSTICS = ("DetA", "AssA", "Recall", "Precision")  # where a MOTA / IDF1 cha
 SMALL_CLASS = "pedestrian"  # the synthetic generator's smallest Task 4b class: 4.5 x 10 px
 
 
+class StudyError(RuntimeError):
+    """A step of a run failed: which run, which step, where its output is."""
+
+
 @dataclass(frozen=True)
 class TestSet:
     """One fixed unseen test set: ``stcmot synth`` settings on top of the recipe's."""
@@ -383,6 +387,12 @@ def run_study(args, schedule: Schedule, log=sys.stdout) -> None:
                 return
             fit_facts = _fit(arm, seed, schedule, run_dir, runs, job_log, env)
             scores = _score(run_dir, tests, hota, job_log, env)
+        except subprocess.CalledProcessError as exc:
+            step = " ".join(str(c) for c in exc.cmd[3:5])  # 'fit --recipe', 'track --ckpt', ...
+            where = job_log.name if job_log is not log else "above"
+            raise StudyError(
+                f"{arm} seed {seed}: stcmot {step} ... exited {exc.returncode}; its output: {where}"
+            ) from None
         finally:
             if job_log is not log:
                 job_log.close()
@@ -704,7 +714,11 @@ def main(argv=None) -> int:
     if not args.report:
         if args.arms is None:
             args.arms = list(TABLE_II)
-        run_study(args, schedule)
+        try:
+            run_study(args, schedule)
+        except StudyError as exc:  # the other runs finished and were scored; rerun to retry
+            print(f"ablation.py: error: {exc}", file=sys.stderr)
+            return 1
     arms = args.arms or list(ARMS)
     docs = [d for d in load_scores(args.results / args.schedule) if d["arm"] in arms]
     print(conditions())

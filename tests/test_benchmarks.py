@@ -395,6 +395,31 @@ def test_ablation_sigterm_stops_every_running_job(tmp_path):
     assert not list((tmp_path / "scores").glob("*/*.json"))
 
 
+def test_ablation_a_failed_run_is_one_line_naming_the_run_and_its_output(tmp_path):
+    """A run whose fit fails (here: a last.ckpt that is not a checkpoint, so the resume is
+    refused) ends the study with exit 1 and one line: which run, which step, where to read."""
+    runs = tmp_path / "runs"
+    bad = runs / "fit" / "tiny-fairmot-seed1" / "checkpoints" / "last.ckpt"
+    bad.parent.mkdir(parents=True)
+    bad.write_bytes(b"not a checkpoint")
+    for jobs, where in (("1", "above"), ("2", f"{runs / 'fit' / 'tiny-fairmot-seed1.log'}")):
+        proc = subprocess.run(
+            [sys.executable, str(BENCH / "ablation.py"), "--schedule", "tiny", "--arms", "fairmot",
+             "--seeds", "1", "--jobs", jobs, "--runs", str(runs), "--results", str(tmp_path / "s")],
+            capture_output=True, text=True, timeout=300,
+        )  # fmt: skip
+        assert proc.returncode == 1, proc.stderr[-2000:]
+        errors = [line for line in proc.stderr.splitlines() if line.startswith("ablation.py")]
+        assert errors == [
+            "ablation.py: error: fairmot seed 1: stcmot fit --resume ... exited 2; its output: "
+            + where
+        ], proc.stderr[-2000:]
+        assert "Traceback" not in proc.stderr
+        # the step's own one-line error is where the line says
+        said = proc.stderr if jobs == "1" else Path(where).read_text()
+        assert "cannot read checkpoint: truncated, corrupt or not a torch file" in said
+
+
 def test_ablation_refuses_bad_jobs():
     proc = subprocess.run(
         [sys.executable, str(BENCH / "ablation.py"), "--jobs", "0"], capture_output=True, text=True
