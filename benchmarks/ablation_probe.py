@@ -597,7 +597,8 @@ def parse_args(argv=None) -> argparse.Namespace:
         "--arms",
         type=ablation._names,
         default=list(PROBED_ARMS),
-        help="comma-separated (every arm of ablation.py; fairmot: as trained only)",
+        help="comma-separated, probed and reported (every arm of ablation.py; fairmot: as "
+        "trained only)",
     )
     ablation.add_study_options(
         p, "results root: JSONs go to <results>/<schedule>/probe/ (benchmarks/results/ablation)"
@@ -669,7 +670,7 @@ def main(argv=None) -> int:
                 )
                 print(f"# {arm} seed {seed}: wrote {out}", file=sys.stderr, flush=True)
     print(conditions())
-    print(report(load_probes(out_dir)))
+    print(report([d for d in load_probes(out_dir) if d["arm"] in args.arms]))  # --arms too
     return 0
 
 
