@@ -36,6 +36,15 @@ def os_error_behind(path: str | os.PathLike, exc: BaseException) -> OSError | No
     return None
 
 
+_TMP_SUFFIX = ".tmp"
+
+
+def is_atomic_temp(name: str, target: str) -> bool:
+    """Whether the file ``name`` is :func:`atomic_write`'s temporary file for a file named
+    ``target`` in the same folder (``.<target>.<random>.tmp``), one being written now."""
+    return name.startswith(f".{target}.") and name.endswith(_TMP_SUFFIX)
+
+
 @contextlib.contextmanager
 def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator:
     """Open a temporary file next to ``path``; on success rename it over ``path``.
@@ -52,7 +61,7 @@ def atomic_write(path: str | os.PathLike, mode: str = "w", **kwargs) -> Iterator
 @contextlib.contextmanager
 def _atomic_write(path: Path, mode: str, **kwargs) -> Iterator:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=_TMP_SUFFIX, dir=path.parent)
     try:
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
         with os.fdopen(fd, mode, **kwargs) as fh:

@@ -102,10 +102,13 @@ def lightning_refusals(trainer, stage: str):
         where = Path(tb.tb_frame.f_code.co_filename).parts
         if "lightning" not in where or "stcmot" in where or trainer.global_step > 0:
             raise
-        text = " ".join(str(exc).split()) or type(exc).__name__
-        raise StcmotError(
-            f"Lightning refused these settings when {stage} began: {text}", field="trainer"
-        ) from exc
+        raise _refused(exc, f" when {stage} began") from exc
+
+
+def _refused(exc: Exception, when: str = "") -> StcmotError:
+    """The one line for settings Lightning refused (its message on one line)."""
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return StcmotError(f"Lightning refused these settings{when}: {text}", field="trainer")
 
 
 def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), **overrides: Any):
@@ -217,8 +220,7 @@ def make_trainer(cfg, run_dir: Path, fitting: bool = False, extra_callbacks=(), 
     except (ValueError, TypeError, ImportError, MisconfigurationException) as exc:
         # a combination of trainer.* values Lightning refuses (the types were checked), or an
         # accelerator whose package is not installed (tpu without torch_xla)
-        text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise StcmotError(f"Lightning refused these settings: {text}", field="trainer") from exc
+        raise _refused(exc) from exc
     _find_unused_parameters(trainer.strategy)
     if said:  # once the settings are accepted
         from lightning.pytorch.utilities import rank_zero_info

@@ -418,8 +418,10 @@ def read_marker(out: str | os.PathLike) -> dict | None:
 
 def _in_flight(name: str) -> bool:
     """The generator's own working files: its lock, its temporary folder, and its marker
-    while another process writes it (``atomic_write``'s ``.synth.json.*.tmp``)."""
-    return name in (_LOCK, _TMP) or (name.startswith(f".{MARKER}.") and name.endswith(".tmp"))
+    while another process writes it."""
+    from stcmot._io import is_atomic_temp
+
+    return name in (_LOCK, _TMP) or is_atomic_temp(name, MARKER)
 
 
 def _has_content(out: Path) -> bool:
