@@ -536,6 +536,7 @@ def report(docs: list[dict], arms: list[str], baseline: str = BASELINE) -> str:
         if minutes
         else "# fit wall time: (resumed runs only)",
     ]
+    lines += _summary(by_arm, arms, tests, baseline)
     for test in tests:
         described = next(d["tests"][test]["set"] for d in docs if test in d["tests"])
         lines += _arm_tables(
@@ -566,6 +567,39 @@ def report(docs: list[dict], arms: list[str], baseline: str = BASELINE) -> str:
                 table(["arm", *classes], rows, f"## {test}: per class IDF1 / MOTA (means)")
             )
     return "\n".join(lines)
+
+
+def _summary(by_arm, arms, tests, baseline: str) -> list[str]:
+    """The report's opening: per headline metric, one table of every arm's paired difference
+    to ``baseline`` on every test set (rows arms, columns sets), the tables the per-set
+    sections below repeat one set at a time."""
+    if baseline not in by_arm:
+        return []
+    base = by_arm[baseline]
+    others = [a for a in arms if a != baseline]
+    out = []
+    for m in ("MOTA", "IDF1", "HOTA"):
+        rows = []
+        for arm in others:
+            runs = by_arm[arm]
+            cells = [arm, len(set(runs) & set(base))]
+            for test in tests:
+                cells.append(
+                    paired(
+                        {s: _metric(d, test, m) for s, d in base.items()},
+                        {s: _metric(d, test, m) for s, d in runs.items()},
+                    )
+                )
+            rows.append(cells)
+        if rows:
+            out.append(
+                table(
+                    ["arm", "seeds", *tests],
+                    rows,
+                    f"## Every set: Δ{m} to {baseline} (mean [95 % CI], seeds paired)",
+                )
+            )
+    return out
 
 
 def _arm_tables(

@@ -452,12 +452,16 @@ def test_ablation_report_small_objects_are_the_pedestrian_class():
     small = rows(out, "## 8-scene, small objects (pedestrian): paired difference")
     assert small[0][0] == "tebm" and small[0][1].startswith("+5.5 [")
     assert rows(out, "## 8-scene: paired difference")[0][1] == "+0.0 [+0.0, +0.0]"
+    # the opening summary: one row per arm, one column per set, the same paired difference
+    assert rows(out, "## Every set: ΔMOTA to fairmot") == [["tebm", "2", "+0.0 [+0.0, +0.0]"]]
     # --baseline: every other arm paired with the one named
     docs += [doc("fairmot-b4", 1, 40.0, 30.0), doc("fairmot-b4", 2, 44.0, 30.0)]
     out = ablation.report(docs, ["fairmot", "tebm", "fairmot-b4"], baseline="fairmot-b4")
     assert "## 8-scene: paired difference to fairmot-b4" in out
     paired = {r[0]: r[1] for r in rows(out, "## 8-scene: paired difference")}
     assert paired == {"fairmot": "+9.0 [-3.7, +21.7]", "tebm": "+9.0 [-3.7, +21.7]"}
+    summary = {r[0]: r[2] for r in rows(out, "## Every set: ΔHOTA to fairmot-b4")}
+    assert summary == paired
 
 
 def test_ablation_tiny(tmp_path):
