@@ -1,7 +1,7 @@
 """Constant-velocity Kalman filters of ByteTrack/DeepSORT (x, y, a, h), BoT-SORT (x, y, w, h) and
 SORT (x, y, s, r).
 
-Both filters are batched: every method takes the states of T tracks at once, ``mean`` (T, n)
+Every filter is batched: every method takes the states of T tracks at once, ``mean`` (T, n)
 and ``cov`` (T, n, n), and returns new arrays (no per-track Python loop). The equations are
 filterpy's (predict ``x = F x``, ``P = F P F' + Q``; update with gain ``K = P H' S^-1``); the
 noise models are those of the two reference trackers. All arrays are float64; one frame is one
@@ -73,7 +73,95 @@ def _diag(var: np.ndarray) -> np.ndarray:
     return var[:, :, None] * np.eye(var.shape[1])
 
 
-class XYAHKalmanFilter:
+class _ConstantVelocity8:
+    """What the two 8-state filters share: state ``4 measured values + their velocities``,
+    ``F`` adds each velocity once per frame, ``H`` selects the first four, and Q, R and the
+    initial P are diagonal. A subclass gives the three noise models as variances (``_init_var``,
+    ``_process_var``, ``_measure_var``) and the block-diagonal update's gain and ``K S K'``
+    (``_block_gain``), each with its own official operation order."""
+
+    ndim = 4
+
+    def __init__(self, std_weight_position: float, std_weight_velocity: float) -> None:
+        self.std_weight_position = std_weight_position
+        self.std_weight_velocity = std_weight_velocity
+        self.F = np.eye(8)
+        self.F[:4, 4:] = np.eye(4)  # x += v * dt, dt = 1 frame
+        self.H = np.eye(4, 8)
+
+    def _init_var(self, z: np.ndarray) -> np.ndarray:  # (N, 4) measurements -> (N, 8)
+        raise NotImplementedError
+
+    def _process_var(self, mean: np.ndarray) -> np.ndarray:  # (T, 8) states -> (T, 8)
+        raise NotImplementedError
+
+    def _measure_var(self, mean: np.ndarray) -> np.ndarray:  # (T, 8) states -> (T, 4)
+        raise NotImplementedError
+
+    def _block_gain(self, block: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(T, 4, 4) blocks and (T, 4) diagonal of S -> gain (T, 2, 4) and K S K' (T, 4, 4)."""
+        raise NotImplementedError
+
+    def process_noise(self, mean: np.ndarray) -> np.ndarray:
+        """(T, 8, 8) Q for states (T, 8), from the state before the step."""
+        return _diag(self._process_var(mean))
+
+    def measurement_noise(self, mean: np.ndarray) -> np.ndarray:
+        """(T, 4, 4) R for states (T, 8)."""
+        return _diag(self._measure_var(mean))
+
+    def initiate(self, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 4) measurements to new states: mean (N, 8) with zero velocity, cov (N, 8, 8)."""
+        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
+        cov = np.zeros((len(z), 8, 8))
+        cov.reshape(len(z), 64)[:, ::9] = self._init_var(z)  # the diagonal
+        return np.concatenate([z, np.zeros_like(z)], axis=1), cov
+
+    def predict(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """One step for T tracks: mean (T, 8), cov (T, 8, 8) -> predicted mean and cov."""
+        n = len(cov)
+        q = self._process_var(mean)  # (T, 8): Q is diagonal
+        fp = cov.copy()
+        fp[:, :4] += cov[:, 4:]  # F P: position rows += velocity rows
+        new_cov = (fp.reshape(n * 8, 8) @ self.F.T).reshape(n, 8, 8)  # (F P) F', one product
+        new_cov.reshape(n, 64)[:, ::9] += q
+        return mean @ self.F.T, new_cov
+
+    def project(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """To measurement space: (T, 4) and (T, 4, 4) innovation covariance ``H P H' + R``."""
+        return mean[:, :4].copy(), cov[:, :4, :4] + self.measurement_noise(mean)
+
+    def update(
+        self, mean: np.ndarray, cov: np.ndarray, measurement: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Correct T tracks with T measurements (T, 4); ``P - K S K'`` as the official codes.
+
+        F, Q, R and the initial P act on each coordinate's (value, velocity) pair alone, so
+        unless a state was warped (camera motion compensation couples x and y) P is four 2 x 2
+        blocks, S is diagonal and the gain has two entries per coordinate: the update is then
+        written out per block, element-wise over tracks (``_block_gain``: the official
+        products in the official order). Otherwise the general update is solved.
+        """
+        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
+        n = len(mean)
+        flat = cov.reshape(n, 64)  # row-major: entry (i, j) is column 8 i + j
+        innovation = z - mean[:, :4]
+        r = self._measure_var(mean)  # (T, 4): R is diagonal
+        if not flat[:, _COUPLED].any():
+            # per coordinate j, rows P[j, j], P[j, j + 4], P[j + 4, j], P[j + 4, j + 4]
+            block = flat[:, _BLOCKS].reshape(n, 4, 4)
+            gain, kskt = self._block_gain(block, block[:, 0] + r)  # S's diagonal
+            new_cov = cov.copy()
+            new_cov.reshape(n, 64)[:, _BLOCKS] = (block - kskt).reshape(n, 16)
+            return mean + (gain * innovation[:, None]).reshape(n, 8), new_cov
+        s = cov[:, :4, :4] + _diag(r)  # (T, 4, 4)
+        gain = np.linalg.solve(s, cov[:, :, :4].transpose(0, 2, 1)).transpose(0, 2, 1)  # (T, 8, 4)
+        new_mean = mean + np.einsum("tij,tj->ti", gain, innovation)
+        new_cov = cov - gain @ s @ gain.transpose(0, 2, 1)
+        return new_mean, new_cov
+
+
+class XYAHKalmanFilter(_ConstantVelocity8):
     """The ByteTrack / DeepSORT / FairMOT filter: state ``cx, cy, a, h, vcx, vcy, va, vh``.
 
     Process and measurement noise are proportional to the box height ``h`` (pixels): position
@@ -82,16 +170,10 @@ class XYAHKalmanFilter:
     position and 10x the velocity weights. Official values: 1/20 and 1/160.
     """
 
-    ndim = 4
-
     def __init__(
         self, std_weight_position: float = 1.0 / 20, std_weight_velocity: float = 1.0 / 160
     ) -> None:
-        self.std_weight_position = std_weight_position
-        self.std_weight_velocity = std_weight_velocity
-        self.F = np.eye(8)
-        self.F[:4, 4:] = np.eye(4)  # x += v * dt, dt = 1 frame
-        self.H = np.eye(4, 8)
+        super().__init__(std_weight_position, std_weight_velocity)
         wp, wv = std_weight_position, std_weight_velocity
         # per-state std as (height factor, constant): std = factor * h, or the constant where
         # the factor is 0 (the aspect ratio and its velocity)
@@ -111,71 +193,21 @@ class XYAHKalmanFilter:
             out[:, j] = value
         return np.square(out, out=out)
 
-    def initiate(self, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 4) ``cx, cy, a, h`` to a new state: mean (N, 8) with zero velocity, cov (N, 8, 8)."""
-        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
-        var = self._variances(z[:, 3], self._init_std)  # (N, 8)
-        cov = np.zeros((len(z), 8, 8))
-        cov.reshape(len(z), 64)[:, ::9] = var  # the diagonal
-        return np.concatenate([z, np.zeros_like(z)], axis=1), cov
+    def _init_var(self, z: np.ndarray) -> np.ndarray:
+        return self._variances(z[:, 3], self._init_std)
 
-    def process_noise(self, mean: np.ndarray) -> np.ndarray:
-        """(T, 8, 8) Q for states (T, 8): height-scaled, from the height before the step."""
-        return _diag(self._variances(mean[:, 3], self._process_std))
+    def _process_var(self, mean: np.ndarray) -> np.ndarray:
+        return self._variances(mean[:, 3], self._process_std)
 
-    def measurement_noise(self, mean: np.ndarray) -> np.ndarray:
-        """(T, 4, 4) R for states (T, 8)."""
-        return _diag(self._variances(mean[:, 3], self._measure_std))
+    def _measure_var(self, mean: np.ndarray) -> np.ndarray:
+        return self._variances(mean[:, 3], self._measure_std)
 
-    def predict(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One step for T tracks: mean (T, 8), cov (T, 8, 8) -> predicted mean and cov."""
-        n = len(cov)
-        q = self._variances(mean[:, 3], self._process_std)  # (T, 8): Q is diagonal
-        fp = cov.copy()
-        fp[:, :4] += cov[:, 4:]  # F P: position rows += velocity rows
-        new_cov = (fp.reshape(n * 8, 8) @ self.F.T).reshape(n, 8, 8)  # (F P) F', one product
-        new_cov.reshape(n, 64)[:, ::9] += q
-        return mean @ self.F.T, new_cov
-
-    def project(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """To measurement space: (T, 4) and (T, 4, 4) innovation covariance ``H P H' + R``."""
-        return mean[:, :4].copy(), cov[:, :4, :4] + self.measurement_noise(mean)
-
-    def update(
-        self, mean: np.ndarray, cov: np.ndarray, measurement: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Correct T tracks with T measurements (T, 4) ``cx, cy, a, h``; ``P - K S K'`` as official.
-
-        ``H`` selects the first four states. F, Q, R and the initial P act on each coordinate's
-        (position, velocity) pair alone, so unless a state was warped (camera motion
-        compensation couples x and y) P is four 2 x 2 blocks, S is diagonal and the gain has
-        two entries per coordinate: the update is then written out per block, element-wise
-        over tracks, with the same products as ``K = P H' S^-1`` and ``P - (K S) K'``.
-        Otherwise the general update is solved.
-        """
-        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
-        n = len(mean)
-        flat = cov.reshape(n, 64)  # row-major: entry (i, j) is column 8 i + j
-        innovation = z - mean[:, :4]
-        r = self._variances(mean[:, 3], self._measure_std)  # (T, 4): R is diagonal
-        if not flat[:, _COUPLED].any():
-            # per coordinate j, rows P[j, j], P[j, j + 4], P[j + 4, j], P[j + 4, j + 4]
-            block = flat[:, _BLOCKS].reshape(n, 4, 4)
-            s = block[:, 0] + r  # (T, 4) diagonal of S
-            # (T, 2, 4): K[j, j], K[j + 4, j]; times 1 / S as LAPACK's solve does (same bits)
-            gain = block[:, ::2] * (1.0 / s)[:, None]
-            ks = gain * s[:, None]  # K S at the same entries
-            # (K S K')[a, b] for a, b in {j, j + 4}, in the order of the block rows
-            kskt = (ks[:, :, None] * gain[:, None, :]).reshape(n, 4, 4)
-            new_cov = cov.copy()
-            new_cov.reshape(n, 64)[:, _BLOCKS] = (block - kskt).reshape(n, 16)
-            return mean + (gain * innovation[:, None]).reshape(n, 8), new_cov
-        proj_mean, s = mean[:, :4], cov[:, :4, :4] + _diag(r)  # (T, 4), (T, 4, 4)
-        pht = cov[:, :, :4]  # (T, 8, 4) = P H'
-        gain = np.linalg.solve(s, pht.transpose(0, 2, 1)).transpose(0, 2, 1)  # (T, 8, 4)
-        new_mean = mean + np.einsum("tij,tj->ti", gain, z - proj_mean)
-        new_cov = cov - gain @ s @ gain.transpose(0, 2, 1)
-        return new_mean, new_cov
+    def _block_gain(self, block: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # K[j, j], K[j + 4, j] times 1 / S as LAPACK's solve does (the same bits), then
+        # (K S) K' for a, b in {j, j + 4}, in the order of the block rows
+        gain = block[:, ::2] * (1.0 / s)[:, None]
+        ks = gain * s[:, None]
+        return gain, (ks[:, :, None] * gain[:, None, :]).reshape(len(s), 4, 4)
 
     def gating_distance(
         self, mean: np.ndarray, cov: np.ndarray, measurements: np.ndarray
@@ -259,7 +291,7 @@ def xywh_to_xyxy(state: np.ndarray) -> np.ndarray:
     return np.concatenate([tl, tl + s[:, 2:4]], axis=1)
 
 
-class XYWHKalmanFilter:
+class XYWHKalmanFilter(_ConstantVelocity8):
     """The BoT-SORT filter: state ``cx, cy, w, h, vcx, vcy, vw, vh``.
 
     Every noise std is proportional to the box size: the width for ``cx, w`` and their
@@ -273,16 +305,10 @@ class XYWHKalmanFilter:
     one official filter per track as long as no camera motion couples the coordinates.
     """
 
-    ndim = 4
-
     def __init__(
         self, std_weight_position: float = 1.0 / 20, std_weight_velocity: float = 1.0 / 160
     ) -> None:
-        self.std_weight_position = std_weight_position
-        self.std_weight_velocity = std_weight_velocity
-        self.F = np.eye(8)
-        self.F[:4, 4:] = np.eye(4)  # x += v * dt, dt = 1 frame
-        self.H = np.eye(4, 8)
+        super().__init__(std_weight_position, std_weight_velocity)
         wp, wv = std_weight_position, std_weight_velocity
         self._init_factor = np.array([2 * wp] * 4 + [10 * wv] * 4)  # (8,) times w, h, w, h, ...
         self._process_factor = np.array([wp] * 4 + [wv] * 4)
@@ -293,56 +319,19 @@ class XYWHKalmanFilter:
         out = factor * mean[:, self._size_col[: len(factor)]]
         return np.square(out, out=out)
 
-    def initiate(self, measurement: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(N, 4) ``cx, cy, w, h`` to a new state: mean (N, 8), zero velocity; cov (N, 8, 8)."""
-        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
-        var = self._variances(z, self._init_factor)  # (N, 8)
-        cov = np.zeros((len(z), 8, 8))
-        cov.reshape(len(z), 64)[:, ::9] = var  # the diagonal
-        return np.concatenate([z, np.zeros_like(z)], axis=1), cov
+    def _init_var(self, z: np.ndarray) -> np.ndarray:
+        return self._variances(z, self._init_factor)
 
-    def predict(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One step for T tracks: mean (T, 8), cov (T, 8, 8) -> predicted mean and cov."""
-        n = len(cov)
-        q = self._variances(mean, self._process_factor)  # (T, 8): Q is diagonal
-        fp = cov.copy()
-        fp[:, :4] += cov[:, 4:]  # F P: position rows += velocity rows
-        new_cov = (fp.reshape(n * 8, 8) @ self.F.T).reshape(n, 8, 8)  # (F P) F'
-        new_cov.reshape(n, 64)[:, ::9] += q
-        return mean @ self.F.T, new_cov
+    def _process_var(self, mean: np.ndarray) -> np.ndarray:
+        return self._variances(mean, self._process_factor)
 
-    def project(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """To measurement space: (T, 4) and (T, 4, 4) innovation covariance ``H P H' + R``."""
-        r = self._variances(mean, self._process_factor[:4])  # (T, 4)
-        return mean[:, :4].copy(), cov[:, :4, :4] + _diag(r)
+    def _measure_var(self, mean: np.ndarray) -> np.ndarray:
+        return self._variances(mean, self._process_factor[:4])
 
-    def update(
-        self, mean: np.ndarray, cov: np.ndarray, measurement: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Correct T tracks with T measurements (T, 4) ``cx, cy, w, h``.
-
-        Unless a state was warped (camera motion couples x and y), P is four 2 x 2 blocks
-        and S is diagonal: the gain ``K = P H' S^-1`` is then ``P H' (1 / sqrt(s)) (1 /
-        sqrt(s))`` (the official Cholesky solve's operations) and ``P - K (S K')`` is written
-        out per block, element-wise over tracks. Otherwise the general update is solved.
-        """
-        z = np.asarray(measurement, dtype=np.float64).reshape(-1, 4)
-        n = len(mean)
-        flat = cov.reshape(n, 64)  # row-major: entry (i, j) is column 8 i + j
-        innovation = z - mean[:, :4]
-        r = self._variances(mean, self._process_factor[:4])  # (T, 4): R is diagonal
-        if not flat[:, _COUPLED].any():
-            block = flat[:, _BLOCKS].reshape(n, 4, 4)  # P[j, j], P[j, j+4], P[j+4, j], P[j+4, j+4]
-            s = block[:, 0] + r  # (T, 4) diagonal of S
-            inv_root = 1.0 / np.sqrt(s)  # the Cholesky factor's inverse diagonal
-            gain = block[:, ::2] * inv_root[:, None] * inv_root[:, None]  # (T, 2, 4) K[j], K[j+4]
-            skt = gain * s[:, None]  # S K' at the same entries
-            ksk = (gain[:, :, None] * skt[:, None, :]).reshape(n, 4, 4)  # K (S K') per block
-            new_cov = cov.copy()
-            new_cov.reshape(n, 64)[:, _BLOCKS] = (block - ksk).reshape(n, 16)
-            return mean + (gain * innovation[:, None]).reshape(n, 8), new_cov
-        s = cov[:, :4, :4] + _diag(r)  # (T, 4, 4)
-        gain = np.linalg.solve(s, cov[:, :, :4].transpose(0, 2, 1)).transpose(0, 2, 1)  # (T, 8, 4)
-        new_mean = mean + np.einsum("tij,tj->ti", gain, innovation)
-        new_cov = cov - gain @ s @ gain.transpose(0, 2, 1)
-        return new_mean, new_cov
+    def _block_gain(self, block: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        # K = P H' (1 / sqrt(s)) (1 / sqrt(s)), the official Cholesky solve's operations, then
+        # K (S K') per block
+        inv_root = 1.0 / np.sqrt(s)  # the Cholesky factor's inverse diagonal
+        gain = block[:, ::2] * inv_root[:, None] * inv_root[:, None]  # (T, 2, 4) K[j], K[j+4]
+        skt = gain * s[:, None]
+        return gain, (gain[:, :, None] * skt[:, None, :]).reshape(len(s), 4, 4)
