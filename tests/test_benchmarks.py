@@ -74,6 +74,7 @@ def rows(out: str, title: str) -> list[list[str]]:
         "train_step.py",
         "ablation.py",
         "ablation_probe.py",
+        "transient_gap.py",
         "trackers_on_network.py",
         "backends.py",
         "gpu_train.py",
@@ -564,6 +565,30 @@ def test_ablation_tiny(tmp_path):
     assert reach[0][2] == f"{no_temporal[3]} / {no_temporal[4]}"
     alive = rows(out, "## Are the heads alive? (8-scene)")
     assert alive[0][0] == "stcmot" and all(c != "-" for c in alive[0][1:])
+
+    # the transient gap: AP50 per frame group on the transient set and its clean twin
+    out = run("transient_gap.py", *probe_args, "--seeds", "1", timeout=300)
+    gap = {
+        arm: json.loads((scores / "tiny" / "transient-gap" / f"{arm}-seed1.json").read_text())
+        for arm in ("fairmot", "stcmot")
+    }
+    assert gap["fairmot"]["frames"] == {"degraded": 1, "after": 1, "other": 1}  # frames 2, 3, 1
+    assert list(gap["fairmot"]["passes"]) == ["as trained"]
+    assert list(gap["stcmot"]["passes"]) == ["as trained", "no temporal"]
+    twin = (runs / "testsets" / "test-transient-clean" / "synth.json").read_text()
+    assert json.loads(twin)["sequences"][0]["transient_frames"] == []
+    # outside the degraded frame the twin's frames are the transient set's: a network that
+    # reads frame t alone detects them alike, and frame 1 (its own t-1) alike for any network
+    fair = gap["fairmot"]["passes"]["as trained"]
+    assert fair["transient"]["other"] == fair["clean"]["other"]
+    assert fair["transient"]["after"] == fair["clean"]["after"]
+    full = gap["stcmot"]["passes"]
+    assert full["as trained"]["transient"]["other"] == full["as trained"]["clean"]["other"]
+    costs = rows(out, "## AP50 by frame group")
+    assert [r[:2] for r in costs] == [["fairmot", "1"], ["stcmot", "1"]]
+    assert costs[0][10] == "0.0"  # fairmot's cost on the other frames
+    assert [r[0] for r in rows(out, "## The cost against fairmot")] == ["stcmot"]
+    assert [r[0] for r in rows(out, "## What frame t-1 buys")] == ["stcmot"]
 
 
 def test_backends_tiny(tmp_path):
