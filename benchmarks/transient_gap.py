@@ -4,8 +4,9 @@ The study's transient test set (benchmarks/ablation.py: seed 81, about 20 % of t
 degraded alone, each right after a clean frame) has a **clean twin**: the same generator
 settings without the degradation, so every other frame and every annotation is identical (the
 generator draws the degradation from its own random stream; tests/synth checks it). For each
-trained run of the study this script detects both sets, as trained and, for an arm with a
-temporal head, with every frame as its own previous frame ("no temporal", as in
+trained run of the study this script detects both sets, as trained and, for an arm with
+TDRM (the head that carries frame t-1 into the detections; TEBM re-weights the embeddings
+only), with every frame as its own previous frame ("no temporal", as in
 benchmarks/ablation_probe.py), and measures the detections' COCO AP at IoU 0.5 (over every
 score threshold: no tracker setting in it) on three groups of frames:
 
@@ -117,7 +118,7 @@ def measure_run(ckpt: Path, sets: dict[str, Path], log=sys.stderr) -> dict:
     categories = categories_of(OmegaConf.to_container(tracking_recipe(net), resolve=True))
     groups = frame_groups(sets["transient"])
     passes = ["as trained"]
-    if "no temporal" in ablation_probe.interventions_of(net):
+    if net.tdrm is not None:  # TEBM re-weights the embeddings only: the detections read no t-1
         passes.append("no temporal")
     doc: dict = {}
     for name in passes:
