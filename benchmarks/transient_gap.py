@@ -196,6 +196,8 @@ def report(docs: list[dict], arms: list[str], baseline: str = ablation.BASELINE)
             if arm == baseline:
                 continue
             runs = by_arm[arm]
+            if not set(runs) & set(base):  # no seed of the baseline to pair with
+                continue
             rows.append(
                 [arm, len(set(runs) & set(base))]
                 + [
