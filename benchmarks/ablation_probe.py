@@ -612,6 +612,39 @@ def parse_args(argv=None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
+def trained_runs(args, runs: Path, out_dir: Path, done: str):
+    """Each (arm, seed, out JSON, last.ckpt) of ``args.arms`` x ``args.seeds`` that is trained
+    and has no JSON in ``out_dir`` yet; the others are named on stderr (``done``: the word for
+    a run whose JSON exists). Shared with benchmarks/transient_gap.py."""
+    for seed in args.seeds:
+        for arm in args.arms:
+            out = out_dir / f"{arm}-seed{seed}.json"
+            run_dir = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}"
+            ckpt = run_dir / "checkpoints" / "last.ckpt"
+            if out.is_file():
+                print(f"# {arm} seed {seed}: {done} ({out}), skipped", file=sys.stderr)
+            elif not (run_dir / "fit-done.json").is_file() or not ckpt.is_file():
+                print(f"# {arm} seed {seed}: not trained yet ({run_dir})", file=sys.stderr)
+            else:
+                print(f"# {arm} seed {seed}: {ckpt}", file=sys.stderr, flush=True)
+                yield arm, seed, out, ckpt
+
+
+def run_header(arm: str, seed: int, schedule: str, code: dict) -> dict:
+    """The fields every per-run JSON of the probe and the transient gap opens with."""
+    import torch
+
+    return {
+        "arm": arm,
+        "seed": seed,
+        "schedule": schedule,
+        **code,
+        "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
+        "threads": torch.get_num_threads(),
+        "date": time.strftime("%Y-%m-%d %H:%M"),
+    }
+
+
 def main(argv=None) -> int:
     args = parse_args(argv)
     schedule = ablation.SCHEDULES[args.schedule]
@@ -633,42 +666,25 @@ def main(argv=None) -> int:
         hota = ablation._has_trackeval()
         code = ablation._code_commit()
         torch.set_grad_enabled(False)
-        for seed in args.seeds:
-            for arm in args.arms:
-                out = out_dir / f"{arm}-seed{seed}.json"
-                run_dir = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}"
-                ckpt = run_dir / "checkpoints" / "last.ckpt"
-                if out.is_file():
-                    print(f"# {arm} seed {seed}: probed ({out}), skipped", file=sys.stderr)
-                    continue
-                if not (run_dir / "fit-done.json").is_file() or not ckpt.is_file():
-                    print(f"# {arm} seed {seed}: not trained yet ({run_dir})", file=sys.stderr)
-                    continue
-                tests = {}
-                for name in wanted:
-                    gt = runs / "testsets" / f"test-{name}"
-                    if gt.is_dir():
-                        tests[name] = gt
-                if not tests:
-                    print(f"# no test sets under {runs / 'testsets'}", file=sys.stderr)
-                    return 2
-                print(f"# {arm} seed {seed}: {ckpt}", file=sys.stderr, flush=True)
-                doc = probe_run(ckpt, tests, hota)
-                ablation.write_json(
-                    out,
-                    {
-                        "arm": arm,
-                        "seed": seed,
-                        "schedule": args.schedule,
-                        **code,
-                        "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
-                        "threads": torch.get_num_threads(),
-                        "date": time.strftime("%Y-%m-%d %H:%M"),
-                        "tests": {n: known[n].describe() for n in tests},
-                        **doc,
-                    },
-                )
-                print(f"# {arm} seed {seed}: wrote {out}", file=sys.stderr, flush=True)
+        for arm, seed, out, ckpt in trained_runs(args, runs, out_dir, "probed"):
+            tests = {}
+            for name in wanted:
+                gt = runs / "testsets" / f"test-{name}"
+                if gt.is_dir():
+                    tests[name] = gt
+            if not tests:
+                print(f"# no test sets under {runs / 'testsets'}", file=sys.stderr)
+                return 2
+            doc = probe_run(ckpt, tests, hota)
+            ablation.write_json(
+                out,
+                {
+                    **run_header(arm, seed, args.schedule, code),
+                    "tests": {n: known[n].describe() for n in tests},
+                    **doc,
+                },
+            )
+            print(f"# {arm} seed {seed}: wrote {out}", file=sys.stderr, flush=True)
     print(conditions())
     print(report([d for d in load_probes(out_dir) if d["arm"] in args.arms]))  # --arms too
     return 0

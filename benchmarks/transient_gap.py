@@ -49,7 +49,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 import ablation  # noqa: E402
 import ablation_probe  # noqa: E402
-from _common import conditions, cpu_model, table  # noqa: E402
+from _common import conditions, table  # noqa: E402
 
 GROUPS = ("degraded", "after", "other")
 SETS = ("transient", "clean")  # the transient test set and its clean twin
@@ -302,41 +302,22 @@ def main(argv=None) -> int:
         sets = {"transient": paths["transient"], "clean": paths["transient-clean"]}
         code = ablation._code_commit()
         torch.set_grad_enabled(False)
-        for seed in args.seeds:
-            for arm in args.arms:
-                out = out_dir / f"{arm}-seed{seed}.json"
-                run_dir = runs / "fit" / f"{args.schedule}-{arm}-seed{seed}"
-                ckpt = run_dir / "checkpoints" / "last.ckpt"
-                if out.is_file():
-                    print(f"# {arm} seed {seed}: measured ({out}), skipped", file=sys.stderr)
-                    continue
-                if not (run_dir / "fit-done.json").is_file() or not ckpt.is_file():
-                    print(f"# {arm} seed {seed}: not trained yet ({run_dir})", file=sys.stderr)
-                    continue
-                print(f"# {arm} seed {seed}: {ckpt}", file=sys.stderr, flush=True)
-                doc = measure_run(ckpt, sets)
-                ablation.write_json(
-                    out,
-                    {
-                        "arm": arm,
-                        "seed": seed,
-                        "schedule": args.schedule,
-                        **code,
-                        "machine": f"{cpu_model()}, {os.cpu_count()} CPUs",
-                        "threads": torch.get_num_threads(),
-                        "date": time.strftime("%Y-%m-%d %H:%M"),
-                        "sets": {
-                            "transient": transient.describe(),
-                            "clean": clean_twin(transient).describe(),
-                        },
-                        "frames": {
-                            g: sum(len(v[g]) for v in frame_groups(sets["transient"]).values())
-                            for g in GROUPS
-                        },
-                        "passes": doc,
+        groups = frame_groups(sets["transient"])
+        for arm, seed, out, ckpt in ablation_probe.trained_runs(args, runs, out_dir, "measured"):
+            doc = measure_run(ckpt, sets)
+            ablation.write_json(
+                out,
+                {
+                    **ablation_probe.run_header(arm, seed, args.schedule, code),
+                    "sets": {
+                        "transient": transient.describe(),
+                        "clean": clean_twin(transient).describe(),
                     },
-                )
-                print(f"# {arm} seed {seed}: wrote {out}", file=sys.stderr, flush=True)
+                    "frames": {g: sum(len(v[g]) for v in groups.values()) for g in GROUPS},
+                    "passes": doc,
+                },
+            )
+            print(f"# {arm} seed {seed}: wrote {out}", file=sys.stderr, flush=True)
     print(conditions())
     docs = [d for d in load_docs(out_dir) if d["arm"] in args.arms]
     print(report(docs, args.arms, args.baseline))
